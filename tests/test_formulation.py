@@ -112,3 +112,35 @@ def test_T2_pair_term_antisymmetric_bit_for_bit(d):
         momentum_energy_term(-dx, r, 1, 0, H, props, np.zeros(1), ipar, ra, rb)
         assert np.array_equal(ra[:d], ob[:d])
         assert np.array_equal(rb[:d], oa[:d])
+
+
+def test_step_rates_do_not_depend_on_the_thread_count():
+    """The gather passes split the particles between threads without races: the rates on 2
+    threads equal those on 1 to rounding (measured 2.6e-15 relative; the compiled code of the
+    two cases differs, so not bit for bit), and the neighbour lists are identical."""
+    import numba
+
+    from varsph import problems
+    from varsph.threads import n_threads, set_threads
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 threads")
+    sim = problems.get("kelvin_helmholtz").build(n=16)
+    old = n_threads()
+    out = []
+    try:
+        for t in (1, 2):
+            set_threads(t)
+            r = sim.formulation.evaluate(sim.domain, sim.state.positions, sim.state.velocities,
+                                         sim.state.masses, sim.state.thermal,
+                                         sim.state.smoothing_length, alpha=sim.state.alpha)
+            out.append((r.smoothing.lists.off, r.smoothing.lists.nbr, r.acceleration, r.du_dt,
+                        r.density, r.smoothing_length,
+                        sim.formulation.signal_speed(sim.domain, sim.state.positions,
+                                                     sim.state.velocities, r)))
+    finally:
+        set_threads(old)
+    (off1, nbr1, *rates1), (off2, nbr2, *rates2) = out
+    assert np.array_equal(off1, off2) and np.array_equal(nbr1, nbr2)
+    for a, b in zip(rates1, rates2, strict=True):
+        assert np.abs(a - b).max() <= 1e-13 * np.abs(a).max()

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import pytest
 
 from varsph.errors import ConfigError
-from varsph.kernels import KERNEL_IDS, Kernel, kernel_id
+from varsph.kernels import KERNEL_IDS, Kernel, kernel_id, w_dwq, w_qdw
 
 KERNELS = list(KERNEL_IDS)
 DIMS = [1, 2, 3]
@@ -99,3 +100,28 @@ def test_kernel_names():
         Kernel("M7", 2)
     with pytest.raises(ConfigError, match="dimension"):
         Kernel("M4", 4)
+
+
+@nb.njit
+def _pieces(q, kid, d):
+    out = np.empty((q.size, 3))
+    for k in range(q.size):
+        w, f = w_dwq(q[k], kid, d)
+        w2, g = w_qdw(q[k], kid, d)
+        out[k, 0] = w - w2
+        out[k, 1] = f
+        out[k, 2] = g
+    return out
+
+
+@pytest.mark.parametrize("name", list(KERNEL_IDS))
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_division_free_form_matches(name, d):
+    """``w_qdw`` (the constraint sums' division-free form) gives ``w`` and ``q w'(q)`` of
+    ``w_dwq``, to rounding, across the piece boundaries and beyond the support."""
+    q = np.concatenate([np.linspace(0.0, 1.2, 1201), [1 / 3, 0.5, 2 / 3, 1.0]])
+    out = _pieces(q, KERNEL_IDS[name], d)
+    assert np.all(out[:, 0] == 0.0)
+    scale = np.abs(q * q * out[:, 1]).max()
+    assert np.abs(out[:, 2] - q * q * out[:, 1]).max() <= 1e-14 * scale
+    assert np.all(out[q >= 1.0, 1:] == 0.0)

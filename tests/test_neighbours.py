@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from varsph.domain import Domain
 from varsph.errors import StateError
 from varsph.neighbours import (
+    NeighbourLists,
     brute_force_pairs,
     compact_pairs,
     filter_pairs,
@@ -107,3 +108,22 @@ def test_pairs_equal_brute_force_many_cells(d, periodic):
         found = list(zip(pi.tolist(), pj.tolist(), strict=True))
         assert all(i < j for i, j in found) and len(set(found)) == len(found)
         assert set(found) == brute_force_pairs(dom, x, R)
+
+
+@settings(max_examples=60, deadline=None)
+@given(point_sets(), st.floats(0.2, 1.0))
+def test_neighbour_lists_hold_each_pair_both_ways(case, shrink):
+    """The gather passes' lists: every brute-force pair in both particles' lists, nothing else;
+    compaction to smaller radii and the pair list made from them agree with a fresh search."""
+    domain, x, R = case
+    lists = NeighbourLists.build(domain, x, R)
+    n = x.shape[0]
+    assert lists.nbr.dtype == np.uint32 and lists.off[-1] == lists.nbr.size
+    entries = {(s, int(t)) for s in range(n) for t in lists.nbr[lists.off[s]:lists.off[s + 1]]}
+    assert len(entries) == lists.nbr.size  # no duplicates
+    ref = brute_force_pairs(domain, x, R)
+    assert entries == ref | {(j, i) for i, j in ref}
+    lists.compact(domain, R * shrink)
+    si, sj = lists.pairs()
+    assert set(zip(si.tolist(), sj.tolist(), strict=True)) == brute_force_pairs(domain, x, R * shrink)
+    assert lists.n_pairs == si.size

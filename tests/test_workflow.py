@@ -206,24 +206,27 @@ def test_cli_restart_continues_and_refuses_physics_changes(tmp_path, capsys):
 # ----------------------------------------------------------------------------- monitor, failures
 
 @nb.njit(inline="always")
-def _broken_term(dx, r, i, j, H, props, par, ipar, acc):
-    """The step's pair force (SPEC §5 plus dissipation) with the reaction on b weakened by 10 %:
-    breaks Newton's third law."""
-    b0, b1, b2 = acc[j, 0], acc[j, 1], acc[j, 2]
-    varsph.newtonian.force_term(dx, r, i, j, H, props, par, ipar, acc)
-    acc[j, 0] = b0 + 0.9 * (acc[j, 0] - b0)
-    acc[j, 1] = b1 + 0.9 * (acc[j, 1] - b1)
-    acc[j, 2] = b2 + 0.9 * (acc[j, 2] - b2)
+def _broken_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
+    """The step's pair force (SPEC §5 plus dissipation) weakened by 10 % on the particle with the
+    lower slot of each pair: breaks Newton's third law."""
+    f = varsph.newtonian.force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d,
+                                           (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    w = 0.9 if np.int64(t) > s else 1.0
+    return (acc[0] + w * f[0], acc[1] + w * f[1], acc[2] + w * f[2], acc[3] + f[3],
+            acc[4] + f[4], acc[5] + f[5])
 
 
-@nb.njit(parallel=True)
-def _broken_loop(pi, pj, pos, length, periodic, H, props, par, ipar, nout, mode, nt):
-    return varsph.loops.pair_accumulate_with(_broken_term, pi, pj, pos, length, periodic, H, props, par,
-                                             ipar, nout, mode, nt)
+def _broken_pass(kid, d):
+    @nb.njit(parallel=True)
+    def run(off, nbr, pos, length, inv_length, props, par, out, nt):
+        varsph.loops.gather_with(_broken_term, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), off, nbr, pos,
+                                 length, inv_length, props, par, kid, d, out,
+                                 np.empty(0, dtype=np.bool_), nt)
+    return run
 
 
 def test_monitor_stops_a_broken_pair_term(tmp_path, monkeypatch):
-    monkeypatch.setattr(varsph.newtonian, "_force_loop", _broken_loop)
+    monkeypatch.setattr(varsph.newtonian, "_force_pass", _broken_pass)
     sim = problems.get("random_blob").build(n=100)
     with pytest.raises(ConservationError, match="momentum drift .* exceeds monitor.momentum"):
         sim.run(0.2, tmp_path, monitor={"every": 2})

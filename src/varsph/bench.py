@@ -6,12 +6,14 @@ Each record times ``repeats`` steps after a warm-up step: smoothing-length solve
 search, density/EOS, force with dissipation, time step and integrator update.
 
 Mode ``"equal"`` is the equal-work comparison with other codes (``benchmarks/pysph_compare.py``):
-fixed ``H``, one pair search, one density pass and one force pass (ideal gas with Monaghan
+fixed ``H``, one neighbour search (cell grid), one density pass and one force pass (ideal gas with Monaghan
 viscosity, no conduction, no switch) per evaluation, fixed time step.
 
-Per-phase times come from wrapping the module-level functions the step calls (pair search and
-filter, kernel sums of the H solve and the density, the force pass, the signal-speed pass) for
-the duration of the benchmark; ``other`` is the rest of the step (EOS, integrator, numpy work).
+Per-phase times come from wrapping the functions the step calls (``neighbours``: spatial sort,
+pair search and neighbour lists; ``smoothing``: the kernel sums of the H solve and the density;
+``force``: the force pass; ``timestep``: the signal-speed pass) for the duration of the
+benchmark; ``other`` is the rest of the step (EOS, integrator, numpy work). ``pairs`` counts the
+pairs within ``max(H_a, H_b)`` (each once; the gather passes visit each from both sides).
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import numpy as np
 
 from .problems import lattice
 
-PHASES = ("pairs", "smoothing", "force", "timestep", "other")
+PHASES = ("neighbours", "smoothing", "force", "timestep", "other")
 """Phase names of a record's ``phases`` (seconds per step, medians over the timed steps)."""
 
 
@@ -46,27 +48,38 @@ def _phase_timers(acc: dict[str, float]) -> Iterator[None]:
     """Accumulate wall time per phase into ``acc`` while the block runs (restores on exit)."""
     from . import newtonian, smoothing
 
-    targets = [(smoothing, "find_pairs", "pairs"), (smoothing, "compact_pairs", "pairs"),
-               (smoothing, "kernel_sums", "smoothing"), (newtonian, "_force_loop", "force"),
-               (newtonian, "_signal_loop", "timestep")]
+    # (module or class, name, phase, whether it returns the compiled pass to time)
+    targets = [(smoothing, "spatial_order", "neighbours", False),
+               (smoothing.NeighbourLists, "build", "neighbours", False),
+               (smoothing.NeighbourLists, "compact", "neighbours", False),
+               (smoothing, "list_sums", "smoothing", False),
+               (newtonian, "_force_pass", "force", True),
+               (newtonian, "_signal_pass", "timestep", True)]
     saved = []
-    for mod, name, phase in targets:
-        f = getattr(mod, name)
-        saved.append((mod, name, f))
 
-        def timed(*a, _f=f, _phase=phase, **k):
+    def timer(f, phase):
+        def timed(*a, **k):
             t = time.perf_counter()
             try:
-                return _f(*a, **k)
+                return f(*a, **k)
             finally:
-                acc[_phase] = acc.get(_phase, 0.0) + time.perf_counter() - t
+                acc[phase] = acc.get(phase, 0.0) + time.perf_counter() - t
+        return timed
 
-        setattr(mod, name, timed)
+    for owner, name, phase, factory in targets:
+        raw = owner.__dict__[name]  # (restored as it was: a classmethod stays one)
+        saved.append((owner, name, raw))
+        f = getattr(owner, name)
+        if factory:
+            wrapped = (lambda _f, _p: lambda *a: timer(_f(*a), _p))(f, phase)
+        else:
+            wrapped = timer(f, phase)
+        setattr(owner, name, wrapped)
     try:
         yield
     finally:
-        for mod, name, f in saved:
-            setattr(mod, name, f)
+        for owner, name, raw in saved:
+            setattr(owner, name, raw)
 
 
 def make_box(n: int, seed: int = 0, shuffle: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
@@ -132,9 +145,9 @@ def bench_step(n: int, threads: int, repeats: int = 5, seed: int = 0, mode: str 
         times.append(dt)
         acc["other"] = max(0.0, dt - sum(acc.values()))
         phases.append(acc)
-    pairs = int(sim._rates_for_step().smoothing.si.size)
-    med = float(np.median(times))
     rss = _peak_rss_bytes()
+    pairs = sim._rates_for_step().smoothing.lists.n_pairs
+    med = float(np.median(times))
     return {
         "n": N,
         "threads": int(threads),

@@ -65,16 +65,14 @@ def dissipation_pair(r, vr, Fbar, mm, rho_ab, alpha_ab, c_sum, dP, du, alpha_u):
     The viscous force on ``a`` is ``-fv r_ab`` (on ``b`` the opposite), ``heat`` is ``m du/dt``
     from viscosity on both, ``q`` the conduction ``m du/dt`` on ``a`` (``-q`` on ``b``).
     ``vr = v_ab . r_ab``, ``Fbar`` the mean kernel factor, ``mm = m_a m_b``, ``c_sum = c_a + c_b``,
-    ``dP = P_a - P_b``, ``du = u_a - u_b``. Needs ``r > 0``.
+    ``dP = P_a - P_b``, ``du = u_a - u_b``. All zero for ``r = 0``.
     """
-    fv = 0.0
-    heat = 0.0
-    if vr < 0.0:
-        v_r = vr / r
-        v_sig = c_sum - 3.0 * v_r
-        Pi = -0.5 * alpha_ab * v_sig * v_r / rho_ab
-        fv = mm * Pi * Fbar
-        heat = 0.5 * mm * Pi * Fbar * vr  # >= 0: Fbar <= 0 and vr < 0
+    # without branches (the pair loops compile to vector code): v_r = 0 for receding pairs
+    v_r = min(vr, 0.0) / max(r, 1e-300)
+    v_sig = c_sum - 3.0 * v_r
+    Pi = -0.5 * alpha_ab * v_sig * v_r / rho_ab
+    fv = mm * Pi * Fbar
+    heat = 0.5 * mm * Pi * Fbar * vr  # >= 0: Fbar <= 0 and vr < 0 (0 when receding)
     v_u = np.sqrt(abs(dP) / rho_ab)
     q = mm * 0.5 * alpha_u * v_u * du / rho_ab * Fbar * r
     return fv, heat, q

@@ -74,27 +74,35 @@ def kernel_id(name: str) -> int:
 
 @nb.njit(cache=True, inline="always")
 def w_dwq(q: float, kid: int, d: int) -> tuple[float, float]:
-    """Return ``(w(q), w'(q)/q)`` for kernel ``kid`` in ``d`` dimensions (0 for ``q >= 1``)."""
-    if q >= 1.0:
-        return 0.0, 0.0
-    t = 1.0 - q
+    """Return ``(w(q), w'(q)/q)`` for kernel ``kid`` in ``d`` dimensions (0 for ``q >= 1``).
+
+    Written without branches on ``q``: every piece is evaluated (on arguments clamped to its own
+    range, ``t = max(1 - q, 0)``) and the right one selected, so that a loop over ``q`` compiles
+    to vector instructions. The branches on ``kid`` and ``d`` fold away when a compiled loop is
+    specialised on them (:func:`varsph.loops.gather_with`).
+    """
+    t = max(1.0 - q, 0.0)
     if kid == 0:  # M4
-        if q < 0.5:
-            return 0.5 * (1.0 + 6.0 * q * q * (q - 1.0)), 9.0 * q - 6.0
-        return t * t * t, -3.0 * t * t / q
+        w_in = 0.5 * (1.0 + 6.0 * q * q * (q - 1.0))
+        f_in = 9.0 * q - 6.0
+        w_out = t * t * t
+        f_out = -3.0 * t * t / max(q, 0.5)
+        inner = q < 0.5
+        return (w_in if inner else w_out), (f_in if inner else f_out)
     if kid == 1:  # M6
         t2 = t * t
         t4 = t2 * t2
-        if q < 1.0 / 3.0:
-            q2 = q * q
-            w = -2.0 * (405.0 * q2 * q2 * q - 405.0 * q2 * q2 + 90.0 * q2 - 11.0) / 81.0
-            return w, (-50.0 * q + 40.0) * q2 - 40.0 / 9.0
-        s = 2.0 / 3.0 - q
-        if q < 2.0 / 3.0:
-            s2 = s * s
-            s4 = s2 * s2
-            return t4 * t - 6.0 * s4 * s, (-5.0 * t4 + 30.0 * s4) / q
-        return t4 * t, -5.0 * t4 / q
+        q2 = q * q
+        w1 = -2.0 * (405.0 * q2 * q2 * q - 405.0 * q2 * q2 + 90.0 * q2 - 11.0) / 81.0
+        f1 = (-50.0 * q + 40.0) * q2 - 40.0 / 9.0
+        s = max(2.0 / 3.0 - q, 0.0)
+        s2 = s * s
+        s4 = s2 * s2
+        qs = max(q, 1.0 / 3.0)
+        w2 = t4 * t - 6.0 * s4 * s  # (s = 0 beyond 2/3: the outer piece)
+        f2 = (-5.0 * t4 + 30.0 * s4) / qs
+        first = q < 1.0 / 3.0
+        return (w1 if first else w2), (f1 if first else f2)
     if d == 1:
         if kid == 2:  # Wendland C2, 1-D
             return t * t * t * (1.0 + 3.0 * q), -12.0 * t * t
@@ -115,6 +123,29 @@ def w_dwq(q: float, kid: int, d: int) -> tuple[float, float]:
     return t7 * t * (1.0 + q * (8.0 + q * (25.0 + 32.0 * q))), -22.0 * t7 * (
         1.0 + q * (7.0 + 16.0 * q)
     )
+
+
+@nb.njit(cache=True, inline="always")
+def w_qdw(q: float, kid: int, d: int) -> tuple[float, float]:
+    """Return ``(w(q), q w'(q))`` (0 for ``q >= 1``): the sums of the smoothing-length constraint
+    need ``d w + q w'`` (SPEC §3.2), which this gives without the division of ``w'/q``.
+    Branch-free like :func:`w_dwq`."""
+    t = max(1.0 - q, 0.0)
+    if kid == 0:  # M4
+        inner = q < 0.5
+        w_in = 0.5 * (1.0 + 6.0 * q * q * (q - 1.0))
+        g_in = q * q * (9.0 * q - 6.0)
+        return (w_in if inner else t * t * t), (g_in if inner else -3.0 * t * t * q)
+    if kid == 1:  # M6
+        w, f = w_dwq(q, kid, d)  # its divisions by q are of the pieces beyond 1/3 only
+        t2 = t * t
+        t4 = t2 * t2
+        s = max(2.0 / 3.0 - q, 0.0)
+        s2 = s * s
+        g_out = (-5.0 * t4 + 30.0 * s2 * s2) * q
+        return w, (q * q * f if q < 1.0 / 3.0 else g_out)
+    w, f = w_dwq(q, kid, d)  # Wendland: no division
+    return w, q * q * f
 
 
 @nb.njit(cache=True, inline="always")

@@ -108,50 +108,6 @@ def _combine(acc, mode):
     return out
 
 
-@nb.njit(inline="always")
-def pair_accumulate_with(term, pi, pj, pos, length, periodic, H, props, par, ipar, nout, mode, nt):
-    """The fast pair loop: ``term(dx, r, i, j, H, props, par, ipar, acc)`` adds the pair's
-    contributions to ``acc[i]`` and ``acc[j]`` itself (``mode`` MAX: takes the maximum).
-
-    ``dx`` always has 3 entries (zero beyond the dimension), so a term can loop over 3 components
-    with a constant trip count. ``acc`` is the calling thread's private ``(N, nout)`` accumulator;
-    the driver owns iteration, threading and the ordered combination of the accumulators.
-    This is the contract of the hot passes: writing straight into ``acc`` instead of through
-    the ``out_a``/``out_b`` arrays of :data:`TERM_SIG` measured 2-3x faster per pair (the
-    temporaries block the compiler's optimisations). A formulation calls it from a one-line
-    cached driver with the term as a global, e.g.::
-
-        @nb.njit(cache=True, parallel=True)
-        def _force_loop(pi, pj, pos, length, periodic, H, props, par, ipar, nout, mode, nt):
-            return pair_accumulate_with(force_term, pi, pj, pos, length, periodic, H, props, par,
-                                        ipar, nout, mode, nt)
-
-    so the term call is direct and inlined (a first-class function call costs ~60 ns a pair).
-    """
-    n = pos.shape[0]
-    m = pi.size
-    acc = np.zeros((nt, n, nout))
-    chunk = (m + nt - 1) // nt
-    if nt == 1:  # outside a prange: a parallel loop's body optimises worse (~10-20% a pair)
-        dx = np.zeros(3)
-        mine = acc[0]
-        for p in range(m):
-            i = pi[p]
-            j = pj[p]
-            r = min_image(pos, i, j, length, periodic, dx)
-            term(dx, r, i, j, H, props, par, ipar, mine)
-        return acc[0]
-    for t in nb.prange(nt):
-        dx = np.zeros(3)
-        mine = acc[t]
-        for p in range(t * chunk, min(m, (t + 1) * chunk)):
-            i = pi[p]
-            j = pj[p]
-            r = min_image(pos, i, j, length, periodic, dx)
-            term(dx, r, i, j, H, props, par, ipar, mine)
-    return _combine(acc, mode)
-
-
 @nb.njit(_DRIVER_SIG, cache=True, parallel=True)
 def pair_reduce(term, pi, pj, pos, length, periodic, H, props, par, ipar, nout, mode, nt):
     """Accumulate ``term`` over all pairs into an ``(N, nout)`` array (``mode`` SUM or MAX).
@@ -159,7 +115,7 @@ def pair_reduce(term, pi, pj, pos, length, periodic, H, props, par, ipar, nout, 
     Threads work on contiguous chunks of the pair list with private accumulators, which are then
     combined in a fixed order: the result is reproducible for a given thread count.
     ``term`` is a first-class function: one compiled driver serves every term. The hot passes of
-    a step use :func:`pair_accumulate_with` instead.
+    a step use :func:`gather_with` instead.
     """
     return pair_reduce_with(term, pi, pj, pos, length, periodic, H, props, par, ipar, nout, mode, nt)
 
@@ -270,3 +226,71 @@ def kernel_sums(pi, pj, pos, length, periodic, H, weights, kid, d, nt, keep):
             outS[i, k] = s
             outD[i, k] = ds
     return outS, outD
+
+
+FAST = {"reassoc", "nsz", "arcp", "contract"}
+"""numba ``fastmath`` flags of the gather passes: reassociation lets the compiler vectorise the
+sums over neighbours (the order of additions changes, not their terms; no flag assumes finite
+values, so non-finite results still reach the checks)."""
+
+
+@nb.njit(inline="always")
+def _gather_slots(term, zero, s0, s1, off, nbr, pos, length, inv_length, props, par, kid, d, out,
+                  active):
+    """:func:`gather_with` for the slots ``s0 <= s < s1`` (one thread)."""
+    nk = len(zero)
+    Lx, Ly, Lz = length[0], length[1], length[2]
+    ix, iy, iz = inv_length[0], inv_length[1], inv_length[2]
+    for s in range(s0, s1):
+        if active.size and not active[s]:
+            continue
+        xs = pos[s, 0]
+        ys = pos[s, 1]
+        zs = pos[s, 2]
+        acc = zero
+        for k in range(np.uint64(off[s]), np.uint64(off[s + 1])):
+            t = nbr[k]
+            # minimum image without branches (length 0 on open axes)
+            dx = xs - pos[t, 0]
+            dx -= Lx * np.floor(dx * ix + 0.5)
+            dy = ys - pos[t, 1]
+            dy -= Ly * np.floor(dy * iy + 0.5)
+            dz = zs - pos[t, 2]
+            dz -= Lz * np.floor(dz * iz + 0.5)
+            acc = term(s, t, dx, dy, dz, dx * dx + dy * dy + dz * dz, props, par, kid, d, acc)
+        for k in range(nk):
+            out[s, k] = acc[k]
+
+
+@nb.njit(inline="always")
+def gather_with(term, zero, off, nbr, pos, length, inv_length, props, par, kid, d, out, active,
+                nt):
+    """The gather loop over neighbour lists: ``out[s, k] = sum over t in nbr[off[s]:off[s+1]]
+    of term(...)[k]`` for every slot ``s`` (with ``active`` non-empty: the slots where it is set;
+    the other rows are left).
+
+    ``term(s, t, dx, dy, dz, r2, props, par, kid, d, acc) -> acc`` adds the contribution of
+    neighbour ``t`` (minimum-image displacement ``r_s - r_t``, squared distance ``r2``) to the
+    tuple ``acc`` (start value ``zero``, a tuple of floats) and returns it. ``pos`` is ``(N, 3)``
+    (zero beyond the dimension), ``length`` the periodic lengths (0 on open axes) and
+    ``inv_length`` their inverses (0 on open axes). ``props`` is an ``(N, k)`` table (a
+    particle's quantities together: one or two cache lines per neighbour), ``par`` a float array,
+    ``kid`` and ``d`` the kernel id and the
+    dimension (compile-time constants of the caller, so that the term's branches on them fold
+    and the loop compiles to vector code; see :func:`varsph.smoothing.grid_sums`). ``t`` is
+    unsigned: use it only as an index.
+
+    Each slot's sum is computed by one thread and written once: no races and no per-thread
+    accumulators. (The compiled code differs between one thread and several, so results differ
+    between thread counts at rounding level.) A pair's contribution is computed from both sides;
+    a term antisymmetric in ``(s, t)`` conserves the summed quantity to rounding.
+    """
+    n = off.size - 1
+    if nt == 1:  # outside a prange: a parallel loop's body optimises worse
+        _gather_slots(term, zero, 0, n, off, nbr, pos, length, inv_length, props, par, kid, d,
+                      out, active)
+        return
+    chunk = (n + nt - 1) // nt
+    for th in nb.prange(nt):
+        _gather_slots(term, zero, th * chunk, min(n, (th + 1) * chunk), off, nbr, pos, length,
+                      inv_length, props, par, kid, d, out, active)

@@ -9,6 +9,8 @@ This module knows nothing about physics.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numba as nb
 import numpy as np
 
@@ -221,6 +223,7 @@ def _row_pairs(sp, sR2, start, ncell, reach, periodic, length, order, off, pi, p
     x = sp[0]
     y = sp[1]
     z = sp[2]
+    pad = pi.size - 1
     counts = np.zeros(ncells, dtype=np.int64)
     for c in nb.prange(ncells):
         s0 = start[c]
@@ -270,23 +273,29 @@ def _row_pairs(sp, sR2, start, ncell, reach, periodic, length, order, off, pi, p
                         ys = y[s] - shy
                         zs = z[s] - shz
                         Rs2 = sR2[s]
+                        # unsigned slots: no negative-index wrap, so the loops vectorise
+                        t0 = np.uint64(max(lo, s + 1))
+                        t1 = np.uint64(hi)
                         if not fill:
-                            for t in range(max(lo, s + 1), hi):
+                            for t in range(t0, t1):
                                 dx = xs - x[t]
                                 dy = ys - y[t]
                                 dz = zs - z[t]
                                 cnt += dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])
                             continue
-                        for t in range(max(lo, s + 1), hi):
+                        a = np.int32(order[s])
+                        for t in range(t0, t1):
                             dx = xs - x[t]
                             dy = ys - y[t]
                             dz = zs - z[t]
-                            if dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t]):
-                                a = order[s]
-                                b = order[t]
-                                pi[w + cnt] = min(a, b)
-                                pj[w + cnt] = max(a, b)
-                                cnt += 1
+                            inside = dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])
+                            # branch-free: every candidate is written, the rejected ones to the
+                            # spare last entry
+                            k = w + cnt if inside else pad
+                            b = np.int32(order[t])
+                            pi[k] = min(a, b)
+                            pj[k] = max(a, b)
+                            cnt += inside
         counts[c] = cnt
     return counts
 
@@ -384,10 +393,10 @@ def find_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray) -> tup
         counts = _row_pairs(sp, sR2, start, ncell3, reach, per3, length3, order, start, dummy,
                             dummy, False)
         off = _exclusive_cumsum(counts)
-        pi = np.empty(off[-1], dtype=np.int32)
-        pj = np.empty(off[-1], dtype=np.int32)
+        pi = np.empty(off[-1] + 1, dtype=np.int32)  # (+1: the spare entry of the fill)
+        pj = np.empty(off[-1] + 1, dtype=np.int32)
         _row_pairs(sp, sR2, start, ncell3, reach, per3, length3, order, off, pi, pj, True)
-        return pi, pj
+        return pi[:-1], pj[:-1]
     # The stencil below looks one cell each way: it needs cells at least R_max wide. (Growing
     # half-radius cells to respect the cell budget can leave them narrower: rebin.)
     if np.any(reach > 1):
@@ -504,3 +513,135 @@ def brute_force_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray)
     R = np.asarray(radius)
     sel = r < np.maximum(R[i], R[j])
     return set(zip(i[sel].tolist(), j[sel].tolist(), strict=True))
+
+
+
+@nb.njit(cache=True)
+def _csr(si, sj, n):
+    deg = np.zeros(n + 1, dtype=np.int64)
+    for p in range(si.size):
+        deg[si[p] + 1] += 1
+        deg[sj[p] + 1] += 1
+    for s in range(n):
+        deg[s + 1] += deg[s]
+    off = deg
+    fill = off[:-1].copy()
+    nbr = np.empty(2 * si.size, dtype=np.uint32)
+    for p in range(si.size):
+        a = si[p]
+        b = sj[p]
+        nbr[fill[a]] = b
+        fill[a] += 1
+        nbr[fill[b]] = a
+        fill[b] += 1
+    return off, nbr
+
+
+def csr_from_pairs(si: np.ndarray, sj: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The neighbour lists of ``n`` particles from a pair list (each pair once): slot ``s``'s
+    neighbours are ``nbr[off[s]:off[s + 1]]`` (``off`` int64 ``(n + 1,)``, ``nbr`` uint32, each
+    pair in both lists). Unsigned entries let the gather loops over them vectorise."""
+    return _csr(si, sj, int(n))
+
+
+@nb.njit(cache=True)
+def _csr_slot_pairs(off, nbr):
+    n = off.size - 1
+    m = 0
+    for s in range(n):
+        for k in range(off[s], off[s + 1]):
+            m += nbr[k] > s
+    si = np.empty(m, dtype=np.int32)
+    sj = np.empty(m, dtype=np.int32)
+    m = 0
+    for s in range(n):
+        for k in range(off[s], off[s + 1]):
+            if nbr[k] > s:
+                si[m] = s
+                sj[m] = nbr[k]
+                m += 1
+    return si, sj
+
+
+def pairs_from_csr(off: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pair list ``(si, sj)`` (int32, ``si < sj``, each pair once) of neighbour lists."""
+    return _csr_slot_pairs(off, nbr)
+
+
+@nb.njit(cache=True)
+def _csr_compact(off, nbr, pos, length, periodic, R):
+    n = off.size - 1
+    d = pos.shape[1]
+    dx = np.empty(d)
+    w = 0
+    start = 0
+    for s in range(n):
+        end = off[s + 1]
+        for k in range(start, end):
+            t = nbr[k]
+            r = min_image(pos, s, t, length, periodic, dx)
+            if r < max(R[s], R[t]):
+                nbr[w] = t
+                w += 1
+        start = end
+        off[s + 1] = w
+    return w
+
+
+def compact_csr(domain: Domain, positions: np.ndarray, off: np.ndarray, nbr: np.ndarray,
+                radius: np.ndarray) -> np.ndarray:
+    """Keep, in place, the neighbours within ``max(R_s, R_t)`` (order kept); returns the view of
+    ``nbr`` in use (``off`` is updated)."""
+    length = np.where(domain.periodic, domain.length, 1.0)
+    m = _csr_compact(off, nbr, np.ascontiguousarray(positions), length, domain.periodic_int,
+                     np.ascontiguousarray(radius, dtype=np.float64))
+    return nbr[:m]
+
+
+@dataclass
+class NeighbourLists:
+    """Neighbour lists in a sorted frame, with what the gather loops
+    (:func:`varsph.loops.gather_with`) need besides them."""
+
+    off: np.ndarray
+    """``(N + 1,)`` int64: slot ``s``'s neighbours are ``nbr[off[s]:off[s + 1]]``."""
+    nbr: np.ndarray
+    """uint32 neighbour slots (each pair in both lists)."""
+    pos: np.ndarray
+    """``(N, 3)`` positions of the slots (zero beyond the dimension)."""
+    length: np.ndarray
+    """``(3,)`` periodic lengths, 0 on open axes."""
+    inv_length: np.ndarray
+    """``(3,)`` their inverses, 0 on open axes."""
+
+    @classmethod
+    def build(cls, domain: Domain, positions: np.ndarray, radius: np.ndarray) -> NeighbourLists:
+        """The lists of the pairs with ``r < max(R_s, R_t)`` for ``(N, d)`` positions (slots)."""
+        pos = np.ascontiguousarray(positions, dtype=np.float64)
+        n, d = pos.shape
+        si, sj = find_pairs(domain, pos, radius)
+        off, nbr = csr_from_pairs(si, sj, n)
+        del si, sj
+        pos3 = np.zeros((n, 3))
+        pos3[:, :d] = pos
+        length = np.zeros(3)
+        inv = np.zeros(3)
+        for k in np.flatnonzero(domain.periodic):
+            length[k] = domain.length[k]
+            inv[k] = 1.0 / domain.length[k]
+        return cls(off=off, nbr=nbr, pos=pos3, length=length, inv_length=inv)
+
+    def compact(self, domain: Domain, radius: np.ndarray) -> None:
+        """Keep the neighbours within ``max(R_s, R_t)`` (in place)."""
+        d = domain.dimension
+        self.nbr = compact_csr(domain, np.ascontiguousarray(self.pos[:, :d]), self.off, self.nbr,
+                               radius)
+
+    def pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(si, sj)``: each pair once (int32, ``si < sj``)."""
+        return pairs_from_csr(self.off, self.nbr)
+
+    @property
+    def n_pairs(self) -> int:
+        """The number of pairs (each once)."""
+        return int(self.off[-1]) // 2

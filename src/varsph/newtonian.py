@@ -15,6 +15,7 @@ momentum and angular momentum are conserved to rounding; the energy rate sums to
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cache
 
 import numba as nb
 import numpy as np
@@ -24,7 +25,8 @@ from .domain import Domain
 from .eos import IdealGas
 from .errors import ConfigError, StateError
 from .kernels import NORM, Kernel, kernel_F, w_dwq
-from .loops import MAX, SUM, TERM_SIG, pair_accumulate_with
+from .loops import FAST, TERM_SIG, gather_with
+from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
 from .smoothing import Smoothing, check_settings, fixed_smoothing, solve_smoothing_length
 from .threads import n_threads
@@ -65,80 +67,81 @@ def momentum_energy_term(dx, r, i, j, H, props, par, ipar, out_a, out_b):
     out_b[d] = g_b * vr
 
 
-# Columns of the table of the step's force pass (:func:`force_term`): the ideal part's inputs,
-# the kernel factors 1/H and C_d / H**(d+2) (so that the loop needs no powers or divisions),
-# the dissipation inputs, then the velocity.
-_FM, _FX, _FZ, _FPSI, _FQ, _FIH, _FCF, _FRHO, _FC, _FP, _FU, _FALPHA, _FV = range(13)
+# Columns of the table of the step's gather force pass (:func:`force_gather_term`): the ideal
+# part's inputs, 1/H and C_d / H**(d+2), the dissipation inputs, the velocity (3 columns).
+_GM, _GX, _GZ, _GPSI, _GQ, _GIH, _GCF, _GRHO, _GC, _GP, _GU, _GALPHA, _GV = range(13)
+_GROWS = _GV + 3
 
 
-@nb.njit(cache=True, inline="always")
-def force_term(dx, r, i, j, H, props, par, ipar, acc):
-    """The step's pair term (accumulating contract of :func:`varsph.loops.pair_accumulate_with`).
+@nb.njit(inline="always")
+def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
+    """The step's pair term, gather form (contract of :func:`varsph.loops.gather_with`).
 
-    Adds to ``acc`` the force ``m dv/dt`` (columns 0-2: ideal, SPEC §5, plus viscous), ``dy/dt``
-    (column 3) and, with ``ipar[2] = 1``, ``m du/dt`` from viscosity (4) and conduction (5)
-    (SPEC §7, conductivity parameter ``par[0]``). The physics is :func:`ideal_pair` and
-    :func:`varsph.dissipation.dissipation_pair`, evaluated together so that the kernel factors
-    and ``v_ab . r_ab`` are computed once per pair. The velocity columns of ``props`` are padded
-    to 3 with zeros. Each force is added to ``a`` and subtracted from ``b``.
+    The physics is :func:`ideal_pair` and :func:`varsph.dissipation.dissipation_pair` for the
+    pair ``a = s``, ``b = t`` (together, so that the kernel factors and ``v_ab . r_ab`` are
+    computed once), added to ``a`` only: ``m dv/dt`` (acc 0-2, ideal SPEC §5 plus viscous),
+    ``dy/dt`` (3), ``m du/dt`` from viscosity (4) and conduction (5) (SPEC §7, ``par[0]`` the
+    conductivity parameter; zero with the viscosity parameters zero). Every expression is
+    symmetric under ``a <-> b`` up to the sign of ``r_ab``, so the pair's force on ``b``
+    (computed from ``b``) is the opposite one. Zero beyond ``max(H_a, H_b)``.
     """
-    kid = ipar[0]
-    d = ipar[1]
-    if r >= max(H[i], H[j]):
-        return
-    F_a = props[i, _FCF] * w_dwq(r * props[i, _FIH], kid, d)[1]
-    F_b = props[j, _FCF] * w_dwq(r * props[j, _FIH], kid, d)[1]
-    g_a, g_b, s = ideal_pair(F_a, F_b, props[i, _FX], props[j, _FX], props[i, _FZ], props[j, _FZ],
-                             props[i, _FPSI], props[j, _FPSI], props[i, _FQ], props[j, _FQ])
-    vr = 0.0  # v_ab . r_ab
-    for k in range(3):
-        vr += (props[i, _FV + k] - props[j, _FV + k]) * dx[k]
-    if ipar[2] and r > 0.0:
-        fv, heat, q = dissipation_pair(r, vr, 0.5 * (F_a + F_b), props[i, _FM] * props[j, _FM],
-                                       0.5 * (props[i, _FRHO] + props[j, _FRHO]),
-                                       0.5 * (props[i, _FALPHA] + props[j, _FALPHA]),
-                                       props[i, _FC] + props[j, _FC], props[i, _FP] - props[j, _FP],
-                                       props[i, _FU] - props[j, _FU], par[0])
-        s += fv
-        acc[i, 4] += heat
-        acc[j, 4] += heat
-        acc[i, 5] += q
-        acc[j, 5] -= q
-    for k in range(3):
-        f = -s * dx[k]
-        acc[i, k] += f
-        acc[j, k] -= f
-    acc[i, 3] += g_a * vr
-    acc[j, 3] += g_b * vr
+    r = np.sqrt(r2)
+    F_a = props[s, _GCF] * w_dwq(r * props[s, _GIH], kid, d)[1]
+    F_b = props[t, _GCF] * w_dwq(r * props[t, _GIH], kid, d)[1]
+    g_a, g_b, sp = ideal_pair(F_a, F_b, props[s, _GX], props[t, _GX], props[s, _GZ],
+                              props[t, _GZ], props[s, _GPSI], props[t, _GPSI], props[s, _GQ],
+                              props[t, _GQ])
+    vr = ((props[s, _GV] - props[t, _GV]) * dx + (props[s, _GV + 1] - props[t, _GV + 1]) * dy
+          + (props[s, _GV + 2] - props[t, _GV + 2]) * dz)
+    # (always evaluated, without a branch: with dissipation off alpha = alpha_u = 0 make every
+    # term an exact zero)
+    fv, heat, q = dissipation_pair(r, vr, 0.5 * (F_a + F_b), props[s, _GM] * props[t, _GM],
+                                   0.5 * (props[s, _GRHO] + props[t, _GRHO]),
+                                   0.5 * (props[s, _GALPHA] + props[t, _GALPHA]),
+                                   props[s, _GC] + props[t, _GC], props[s, _GP] - props[t, _GP],
+                                   props[s, _GU] - props[t, _GU], par[0])
+    sp += fv
+    return (acc[0] - sp * dx, acc[1] - sp * dy, acc[2] - sp * dz, acc[3] + g_a * vr,
+            acc[4] + heat, acc[5] + q)
 
 
-@nb.njit(cache=True, parallel=True)
-def _force_loop(pi, pj, pos, length, periodic, H, props, par, ipar, nout, mode, nt):
-    return pair_accumulate_with(force_term, pi, pj, pos, length, periodic, H, props, par, ipar,
-                                nout, mode, nt)
+@cache
+def _force_pass(kid: int, d: int):
+    """The compiled :func:`force_gather_term` pass for kernel ``kid`` in ``d`` dimensions."""
+    @nb.njit(cache=True, parallel=True, fastmath=FAST)
+    def run(off, nbr, pos, length, inv_length, props, par, out, nt):
+        gather_with(force_gather_term, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), off, nbr, pos, length,
+                    inv_length, props, par, kid, d, out, np.empty(0, dtype=np.bool_), nt)
+    return run
 
 
-_C = 0  # column of the sound speed in the signal-speed table
+@nb.njit(inline="always")
+def signal_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
+    """``v_dt = c_a + c_b - 3 min(0, v_ab . e_ab)`` over pairs within ``max(H_a, H_b)`` (SPEC
+    §8), the maximum kept (gather form; columns: sound speed, H, velocity)."""
+    vr = ((props[s, 2] - props[t, 2]) * dx + (props[s, 3] - props[t, 3]) * dy
+          + (props[s, 4] - props[t, 4]) * dz)
+    v = props[s, 0] + props[t, 0] - 3.0 * min(0.0, vr) / max(np.sqrt(r2), 1e-300)
+    h = max(props[s, 1], props[t, 1])
+    return (max(acc[0], v if r2 < h * h else 0.0),)
 
 
-@nb.njit(cache=True, inline="always")
-def signal_speed_term(dx, r, i, j, H, props, par, ipar, acc):
-    """``v_dt = c_a + c_b - 3 min(0, v_ab . e_ab)`` for the time step (SPEC §8); keeps the maximum
-    in ``acc[:, 0]`` (accumulating contract; velocity columns padded to 3)."""
-    vr = 0.0
-    for k in range(3):
-        vr += (props[i, 1 + k] - props[j, 1 + k]) * dx[k]
-    if r > 0.0:
-        vr /= r
-    s = props[i, _C] + props[j, _C] - 3.0 * min(0.0, vr)
-    acc[i, 0] = max(acc[i, 0], s)
-    acc[j, 0] = max(acc[j, 0], s)
+@cache
+def _signal_pass(kid: int, d: int):
+    """The compiled :func:`signal_gather_term` pass."""
+    @nb.njit(cache=True, parallel=True, fastmath=FAST)
+    def run(off, nbr, pos, length, inv_length, props, par, out, nt):
+        gather_with(signal_gather_term, (0.0,), off, nbr, pos, length, inv_length, props, par,
+                    kid, d, out, np.empty(0, dtype=np.bool_), nt)
+    return run
 
 
-@nb.njit(cache=True, parallel=True)
-def _signal_loop(pi, pj, pos, length, periodic, H, props, par, ipar, nout, mode, nt):
-    return pair_accumulate_with(signal_speed_term, pi, pj, pos, length, periodic, H, props, par,
-                                ipar, nout, mode, nt)
+def _lists_of(domain: Domain, positions: np.ndarray, sm: Smoothing) -> NeighbourLists:
+    """The neighbour lists of the smoothing's frame (built when its sums came from a pair list)."""
+    if sm.lists is None:
+        o = sm.order
+        sm.lists = NeighbourLists.build(domain, positions[o], sm.H[o])
+    return sm.lists
 
 
 @dataclass
@@ -275,29 +278,30 @@ class NewtonianFormulation:
         diss = self.dissipation
         if diss is not None and alpha is None:
             raise ConfigError("dissipation is on but no alpha (viscosity parameter) was given")
-        # the pair pass runs in the sorted frame of the smoothing (spatially local memory)
+        # the pair pass gathers over the smoothing's neighbour lists (sorted frame, local memory)
+        lists = _lists_of(domain, positions, sm)
         o = sm.order
-        props = np.zeros((n, _FV + 3))
-        props[:, _FM] = masses[o]
-        props[:, _FX] = x[o]
-        props[:, _FZ] = z[o]
-        props[:, _FPSI] = sm.psi[o]
-        props[:, _FQ] = Q[o]
-        H_s = sm.H[o]
-        props[:, _FIH] = 1.0 / H_s
-        props[:, _FCF] = NORM[self.kernel.id, d - 1] * props[:, _FIH] ** (d + 2)
-        props[:, _FRHO] = rho[o]
-        props[:, _FC] = c[o]
-        props[:, _FP] = P[o]
-        props[:, _FU] = u[o]
-        props[:, _FALPHA] = 0.0 if diss is None else alpha[o]
-        props[:, _FV:_FV + d] = velocities[o]
-        length = np.where(domain.periodic, domain.length, 1.0)
-        pos = np.ascontiguousarray(positions[o])
-        ipar = np.array([self.kernel.id, d, 0 if diss is None else 1], dtype=np.int64)
+        props = np.zeros((n, _GROWS))
+        props[:, _GM] = masses[o]
+        props[:, _GX] = x[o]
+        props[:, _GZ] = z[o]
+        props[:, _GPSI] = sm.psi[o]
+        props[:, _GQ] = Q[o]
+        props[:, _GIH] = 1.0 / sm.H[o]
+        props[:, _GCF] = NORM[self.kernel.id, d - 1] * props[:, _GIH] ** (d + 2)
+        props[:, _GRHO] = rho[o]
+        props[:, _GC] = c[o]
+        props[:, _GP] = P[o]
+        props[:, _GU] = u[o]
+        if diss is not None:
+            props[:, _GALPHA] = alpha[o]
+        props[:, _GV:_GV + d] = velocities[o]
         par = np.array([0.0 if diss is None else diss.alpha_u])
-        out = sm.scatter(_force_loop(sm.si, sm.sj, pos, length, domain.periodic_int, H_s, props,
-                                     par, ipar, 4 if diss is None else 6, SUM, n_threads()))
+        out_s = np.zeros((n, 6))
+        _force_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
+                                       lists.inv_length, props, par, out_s, n_threads())
+        out = np.empty_like(out_s)
+        out[o] = out_s
         acc = out[:, :d] / masses[:, None]
         dy = out[:, 3]
         du = Q * dy / masses  # SPEC §5: m du/dt = Q dy/dt
@@ -324,16 +328,18 @@ class NewtonianFormulation:
                      rates: Rates) -> np.ndarray:
         """Per-particle ``v_dt_a = max_b (c_a + c_b - 3 min(0, v_r))`` (SPEC §8), at least ``2 c_a``."""
         d = self.dimension
-        sm = rates.smoothing
-        o = sm.order
-        props = np.zeros((velocities.shape[0], 4))
-        props[:, _C] = rates.sound_speed[o]
-        props[:, 1:1 + d] = velocities[o]
-        length = np.where(domain.periodic, domain.length, 1.0)
-        out = sm.scatter(_signal_loop(sm.si, sm.sj, np.ascontiguousarray(positions[o]), length,
-                                      domain.periodic_int, sm.H[o], props, np.zeros(1),
-                                      np.array([self.kernel.id, d], dtype=np.int64), 1, MAX,
-                                      n_threads()))
+        lists = _lists_of(domain, positions, rates.smoothing)
+        o = rates.smoothing.order
+        n = velocities.shape[0]
+        props = np.zeros((n, 5))
+        props[:, 0] = rates.sound_speed[o]
+        props[:, 1] = rates.smoothing_length[o]
+        props[:, 2:2 + d] = velocities[o]
+        out_s = np.zeros((n, 1))
+        _signal_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
+                                        lists.inv_length, props, np.zeros(1), out_s, n_threads())
+        out = np.empty_like(out_s)
+        out[o] = out_s
         return np.maximum(out[:, 0], 2.0 * rates.sound_speed)
 
     def internal_energy(self, domain: Domain, positions: np.ndarray, masses: np.ndarray,

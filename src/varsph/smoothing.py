@@ -13,31 +13,33 @@ and ``y_a = sum_b x_b W(r_ab, H_a)``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cache
 
+import numba as nb
 import numpy as np
 
 from .domain import Domain
 from .errors import ConvergenceError, StateError
-from .loops import kernel_sums
-from .neighbours import compact_pairs, find_pairs, spatial_order
+from .kernels import NORM, w_qdw
+from .loops import FAST, gather_with, kernel_sums
+from .neighbours import NeighbourLists, spatial_order
 from .threads import n_threads
 
 
 @dataclass
 class Smoothing:
-    """Result of a smoothing pass. Arrays have shape ``(N,)`` in the particles' order; pairs ``(M,)``.
+    """Result of a smoothing pass. Arrays have shape ``(N,)`` in the particles' order.
 
-    The pairs are stored in a *sorted frame*: ``si``, ``sj`` index the particles gathered with
-    ``order`` (slot ``s`` is particle ``order[s]``, cell order, so that the pair loops read
-    spatially local memory). ``pi``, ``pj`` give the same pairs as particle indices.
+    The passes work in a *sorted frame*: slot ``s`` is particle ``order[s]`` (cell order, so that
+    the loops read spatially local memory). ``lists`` holds the neighbour lists of that frame
+    (the pairs within ``max(H_i, H_j)``; ``None`` for sums over an explicit pair list). The pair
+    list ``si``, ``sj`` (slots, each pair once) is made from them on first access for the code
+    that loops over pairs; ``pi``, ``pj`` give the same pairs as particle indices.
     """
 
     H: np.ndarray
     """Support radius [length]."""
-    si: np.ndarray
-    """Pairs within ``max(H_i, H_j)``, each once, as slots of the sorted frame (``si < sj``)."""
-    sj: np.ndarray
     y: np.ndarray
     """Smoothed weight ``y_a = sum_b x_b W(r_ab, H_a)``."""
     n_tilde: np.ndarray
@@ -50,6 +52,24 @@ class Smoothing:
     """Slot -> particle index of the sorted frame (a permutation)."""
     iterations: int = 0
     """Newton/bisection iterations of the last solve."""
+    lists: NeighbourLists | None = field(default=None, repr=False)
+    slot_pairs: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    """``(si, sj)`` once built (or given)."""
+
+    @property
+    def si(self) -> np.ndarray:
+        """First slot of each pair within ``max(H_i, H_j)`` (``si < sj``; built on first access)."""
+        return self._slots()[0]
+
+    @property
+    def sj(self) -> np.ndarray:
+        """Second slot of each pair."""
+        return self._slots()[1]
+
+    def _slots(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.slot_pairs is None:
+            self.slot_pairs = self.lists.pairs()
+        return self.slot_pairs
 
     @property
     def pi(self) -> np.ndarray:
@@ -78,6 +98,85 @@ class Smoothing:
         out = np.empty_like(a_sorted)
         out[self.order] = a_sorted
         return out
+
+
+@nb.njit(inline="always")
+def _z_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
+    """SPEC §3.2 sums at ``H_s`` with the weight ``z`` (row 0): ``sum z_t w(q)`` and
+    ``sum z_t (d w + q w'(q))`` (``n`` and ``dn/dH`` up to ``C_d / H**d`` and ``-1/H``)."""
+    q = np.sqrt(r2) * props[s, 2]
+    w, g = w_qdw(q, kid, d)
+    zt = props[t, 0]
+    return acc[0] + zt * w, acc[1] + zt * (d * w + g)
+
+
+@nb.njit(inline="always")
+def _zx_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
+    """:func:`_z_term` for the weights ``z`` (row 0) and ``x`` (row 1)."""
+    q = np.sqrt(r2) * props[s, 2]
+    w, g = w_qdw(q, kid, d)
+    g += d * w
+    zt = props[t, 0]
+    xt = props[t, 1]
+    return acc[0] + zt * w, acc[1] + zt * g, acc[2] + xt * w, acc[3] + xt * g
+
+
+@cache
+def _z_pass(kid: int, d: int):
+    """The compiled :func:`_z_term` pass for kernel ``kid`` in ``d`` dimensions (constants of
+    the compiled code, so that the kernel's branches fold and the loop vectorises)."""
+    @nb.njit(cache=True, parallel=True, fastmath=FAST)
+    def run(off, nbr, pos, length, inv_length, props, out, active, nt):
+        gather_with(_z_term, (0.0, 0.0), off, nbr, pos, length, inv_length, props,
+                    props[0, :1], kid, d, out, active, nt)
+    return run
+
+
+@cache
+def _zx_pass(kid: int, d: int):
+    """The compiled :func:`_zx_term` pass (see :func:`_z_pass`)."""
+    @nb.njit(cache=True, parallel=True, fastmath=FAST)
+    def run(off, nbr, pos, length, inv_length, props, out, active, nt):
+        gather_with(_zx_term, (0.0, 0.0, 0.0, 0.0), off, nbr, pos, length, inv_length, props,
+                    props[0, :1], kid, d, out, active, nt)
+    return run
+
+
+def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray | None,
+              kernel_id: int, d: int, active: np.ndarray | None = None,
+              out: np.ndarray | None = None) -> np.ndarray:
+    """Kernel sums at each slot's own ``H`` over its neighbour list, self term included
+    (sorted frame; SPEC §3.2). The lists must hold every particle within ``H`` of a slot.
+
+    Columns: ``sum z W``, ``sum z dW/dH`` and, with ``x``, ``sum x W``, ``sum x dW/dH``. With
+    ``active`` (bool) only those slots are computed; the other rows of ``out`` are left.
+    """
+    nw = 1 if x is None else 2
+    n = H.size
+    props = np.zeros((n, 3))
+    props[:, 0] = z
+    if x is not None:
+        props[:, 1] = x
+    ih = 1.0 / H
+    props[:, 2] = ih
+    if out is None:
+        out = np.zeros((n, 2 * nw))
+    act = np.empty(0, dtype=np.bool_) if active is None else active
+    (_z_pass if x is None else _zx_pass)(int(kernel_id), int(d))(
+        lists.off, lists.nbr, lists.pos, lists.length, lists.inv_length, props, out, act,
+        n_threads())
+    sel = slice(None) if active is None else active
+    from .kernels import kernel_all
+
+    W0, _, dW0 = kernel_all(0.0, 1.0, int(kernel_id), int(d))  # the self term at H = 1
+    cw = NORM[kernel_id, d - 1] * ih[sel] ** d
+    res = out[sel]
+    wts = [props[sel, 0], props[sel, 1]]
+    for k in range(nw):
+        res[:, 2 * k] = cw * res[:, 2 * k] + wts[k] * W0 * ih[sel] ** d
+        res[:, 2 * k + 1] = -cw * ih[sel] * res[:, 2 * k + 1] + wts[k] * dW0 * ih[sel] ** (d + 1)
+    out[sel] = res
+    return out
 
 
 def _length_and_flags(domain: Domain) -> tuple[np.ndarray, np.ndarray]:
@@ -147,8 +246,6 @@ def solve_smoothing_length(
     d = domain.dimension
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     n = pos.shape[0]
-    length, flags = _length_and_flags(domain)
-    nt = n_threads()
     Rcap = _max_radius(domain)
     H = np.minimum(np.asarray(H_guess, dtype=np.float64).copy(), Rcap)
     if not np.all(np.isfinite(H)) or np.any(H <= 0):
@@ -159,44 +256,47 @@ def solve_smoothing_length(
     order = spatial_order(domain, pos, 0.55 * float(H.max()))
     pos = np.ascontiguousarray(pos[order])
     H = np.ascontiguousarray(H[order])
-    # Weights z (the constraint) and x (for y, in the closing pass)
-    w = np.ascontiguousarray(np.stack([z, x], axis=1)[order], dtype=np.float64)
-    zw = np.ascontiguousarray(w[:, :1])
-    target = eta**d * w[:, 0]
+    zs = np.ascontiguousarray(np.asarray(z, dtype=np.float64)[order])
+    xs = np.ascontiguousarray(np.asarray(x, dtype=np.float64)[order])
+    target = eta**d * zs
     R = np.minimum(1.1 * H, Rcap)
     lo = np.zeros(n)
     hi = np.full(n, np.inf)
-    converged = np.zeros(n, dtype=bool)
+    active = np.ones(n, dtype=bool)
     total_iter = 0
+    sums = np.zeros((n, 2))
     for _rebuild in range(60):
-        pi, pj = find_pairs(domain, pos, R)
+        lists = NeighbourLists.build(domain, pos, R)
         stuck = np.zeros(n, dtype=bool)
         for _it in range(max_iter):
             total_iter += 1
-            S, dS = kernel_sums(pi, pj, pos, length, flags, H, zw, kernel_id, d, nt,
-                                np.empty(0, np.uint8))
-            Hd = H**d
-            f = Hd * S[:, 0] - target
-            fp = d * Hd / H * S[:, 0] + Hd * dS[:, 0]
-            lo = np.where(f < 0, np.maximum(lo, H), lo)
-            hi = np.where(f > 0, np.minimum(hi, H), hi)
+            list_sums(lists, H, zs, None, kernel_id, d, active=active, out=sums)
+            a = np.flatnonzero(active)
+            Ha = H[a]
+            Hd = Ha**d
+            f = Hd * sums[a, 0] - target[a]
+            fp = d * Hd / Ha * sums[a, 0] + Hd * sums[a, 1]
+            lo[a] = np.where(f < 0, np.maximum(lo[a], Ha), lo[a])
+            hi[a] = np.where(f > 0, np.minimum(hi[a], Ha), hi[a])
             with np.errstate(divide="ignore", invalid="ignore"):
-                Hn = H - f / fp
-            bad = ~np.isfinite(Hn) | (Hn < lo) | (Hn > hi) | (fp <= 0)
-            Hb = np.where(np.isfinite(hi), 0.5 * (lo + hi), 2.0 * H)
+                Hn = Ha - f / fp
+            bad = ~np.isfinite(Hn) | (Hn < lo[a]) | (Hn > hi[a]) | (fp <= 0)
+            Hb = np.where(np.isfinite(hi[a]), 0.5 * (lo[a] + hi[a]), 2.0 * Ha)
             Hn = np.where(bad, Hb, Hn)
-            # Points beyond the search radius cannot be evaluated with this candidate list.
-            stuck = (Hn >= R) & (f <= 0)
-            Hn = np.minimum(Hn, R)
-            step = np.abs(Hn - H) / H
+            # Points beyond the search radius cannot be evaluated with these lists.
+            st = (Hn >= R[a]) & (f <= 0)
+            Hn = np.minimum(Hn, R[a])
+            step = np.abs(Hn - Ha) / Ha
             # Converged: the residual at H and the Newton step are both below tol; the
             # (quadratically smaller) Newton correction is then still applied, which makes the
             # final H independent of the starting guess to rounding (time reversibility).
-            converged = (step < tol) & (np.abs(f) < tol * target) & ~stuck
-            H = np.where(converged & bad, H, Hn)
-            if np.all(converged | stuck):
+            conv = (step < tol) & (np.abs(f) < tol * target[a]) & ~st
+            H[a] = np.where(conv & bad, Ha, Hn)
+            stuck[a] = st
+            active[a] = ~(conv | st)
+            if not active.any():
                 break
-        if np.all(converged):
+        if not stuck.any():
             break
         if np.any(stuck & (R >= Rcap)):
             i = int(np.flatnonzero(stuck & (R >= Rcap))[0])
@@ -204,25 +304,23 @@ def solve_smoothing_length(
                 f"particle {order[i]}: the smoothing length needed (> {R[i]:.6g}) exceeds half the "
                 "periodic box; use more particles or a larger box"
             )
-        if not np.any(stuck):
-            break
         R = np.where(stuck, np.minimum(1.5 * R, Rcap), R)
         hi = np.where(stuck, np.inf, hi)
-    if not np.all(converged):
-        i = int(np.flatnonzero(~converged)[0])
+        active = stuck
+    if active.any():
+        i = int(np.flatnonzero(active)[0])
         raise ConvergenceError(
             f"smoothing length of particle {order[i]} did not converge after {total_iter} iterations: "
             f"H={H[i]!r}, bracket=[{lo[i]!r}, {hi[i]!r}], tolerance {tol:g}"
         )
-    # Closing pass at the final H over the candidates: the grad-h sums (the candidates beyond
-    # max(H_i, H_j) add exact zeros) and the flags that select the pairs within it.
-    keep = np.empty(pi.size, dtype=np.uint8)
-    S, dS = kernel_sums(pi, pj, pos, length, flags, H, w, kernel_id, d, nt, keep)
-    pi, pj = compact_pairs(pi, pj, keep)
-    return _from_sums(H, S, dS, d, pi, pj, total_iter, False, order)
+    # Closing pass at the final H: the grad-h sums with both weights; then the lists keep the
+    # pairs within max(H_i, H_j) (the candidates beyond add exact zeros).
+    S = list_sums(lists, H, zs, xs, kernel_id, d)
+    lists.compact(domain, H)
+    return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, total_iter, False, order, lists)
 
 
-def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order):
+def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None):
     """The :class:`Smoothing` of sums in the sorted frame ``order`` (arrays back in particle order)."""
     n_tilde, y = S[:, 0], S[:, 1]
     if fixed:
@@ -230,8 +328,9 @@ def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order):
     else:
         omega = 1.0 + H / (d * n_tilde) * dS[:, 0]
         psi = H / (d * n_tilde * omega) * dS[:, 1]
-    sm = Smoothing(H=H, si=si, sj=sj, y=y, n_tilde=n_tilde, omega=omega, psi=psi, order=order,
-                   iterations=iterations)
+    sm = Smoothing(H=H, y=y, n_tilde=n_tilde, omega=omega, psi=psi, order=order,
+                   iterations=iterations, lists=lists,
+                   slot_pairs=None if si is None else (si, sj))
     for name in ("H", "y", "n_tilde", "omega", "psi"):
         setattr(sm, name, sm.scatter(getattr(sm, name)))
     return sm
@@ -262,7 +361,13 @@ def fixed_smoothing(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.
     """Sums at prescribed ``H`` with ``Omega = 1`` and ``psi = 0`` (SPEC §3.1, fixed H)."""
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     H = np.ascontiguousarray(H, dtype=np.float64)
-    order = spatial_order(domain, pos, 0.5 * float(H.max()))
-    pos, H, x, z = pos[order], H[order], np.asarray(x)[order], np.asarray(z)[order]
-    pi, pj = find_pairs(domain, pos, H)
-    return grad_h_terms(domain, pos, x, z, H, kernel_id, pi, pj, fixed=True, order=order)
+    if not np.all(np.isfinite(H)) or np.any(H <= 0):
+        i = int(np.flatnonzero(~(np.isfinite(H) & (H > 0)))[0])
+        raise StateError(f"particle {i}: smoothing length must be positive, got {H[i]!r}")
+    o = spatial_order(domain, pos, 0.5 * float(H.max()))
+    Hs = np.ascontiguousarray(H[o])
+    lists = NeighbourLists.build(domain, pos[o], Hs)
+    S = list_sums(lists, Hs, np.ascontiguousarray(np.asarray(z, dtype=np.float64)[o]),
+                  np.ascontiguousarray(np.asarray(x, dtype=np.float64)[o]), kernel_id,
+                  domain.dimension)
+    return _from_sums(Hs, S[:, 0::2], S[:, 1::2], domain.dimension, None, None, 0, True, o, lists)
