@@ -568,35 +568,42 @@ def pairs_from_csr(off: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.nda
     return _csr_slot_pairs(off, nbr)
 
 
-@nb.njit(cache=True)
-def _csr_compact(off, nbr, pos, length, periodic, R):
+@nb.njit(cache=True, fastmath={"nsz"})
+def _csr_compact(off, nbr, pos, length, inv_length, R):
     n = off.size - 1
-    d = pos.shape[1]
-    dx = np.empty(d)
     w = 0
     start = 0
     for s in range(n):
         end = off[s + 1]
-        for k in range(start, end):
+        xs = pos[s, 0]
+        ys = pos[s, 1]
+        zs = pos[s, 2]
+        Rs = R[s]
+        for k in range(np.uint64(start), np.uint64(end)):
             t = nbr[k]
-            r = min_image(pos, s, t, length, periodic, dx)
-            if r < max(R[s], R[t]):
-                nbr[w] = t
-                w += 1
+            # minimum image without branches (length 0 on open axes), as in the gather loops
+            dx = xs - pos[t, 0]
+            dx -= length[0] * np.floor(dx * inv_length[0] + 0.5)
+            dy = ys - pos[t, 1]
+            dy -= length[1] * np.floor(dy * inv_length[1] + 0.5)
+            dz = zs - pos[t, 2]
+            dz -= length[2] * np.floor(dz * inv_length[2] + 0.5)
+            Rm = max(Rs, R[t])
+            nbr[w] = t  # branch-free: written always, kept if inside (w <= k: in place)
+            w += dx * dx + dy * dy + dz * dz < Rm * Rm
         start = end
         off[s + 1] = w
     return w
 
 
-def compact_csr(domain: Domain, positions: np.ndarray, off: np.ndarray, nbr: np.ndarray,
-                radius: np.ndarray) -> np.ndarray:
+def compact_csr(off: np.ndarray, nbr: np.ndarray, pos: np.ndarray, length: np.ndarray,
+                inv_length: np.ndarray, radius: np.ndarray) -> np.ndarray:
     """Keep, in place, the neighbours within ``max(R_s, R_t)`` (order kept); returns the view of
-    ``nbr`` in use (``off`` is updated)."""
-    length = np.where(domain.periodic, domain.length, 1.0)
-    m = _csr_compact(off, nbr, np.ascontiguousarray(positions), length, domain.periodic_int,
+    ``nbr`` in use (``off`` is updated). ``pos`` is ``(N, 3)``, ``length`` and ``inv_length`` as
+    in :class:`NeighbourLists`."""
+    m = _csr_compact(off, nbr, pos, length, inv_length,
                      np.ascontiguousarray(radius, dtype=np.float64))
     return nbr[:m]
-
 
 @dataclass
 class NeighbourLists:
@@ -633,9 +640,7 @@ class NeighbourLists:
 
     def compact(self, domain: Domain, radius: np.ndarray) -> None:
         """Keep the neighbours within ``max(R_s, R_t)`` (in place)."""
-        d = domain.dimension
-        self.nbr = compact_csr(domain, np.ascontiguousarray(self.pos[:, :d]), self.off, self.nbr,
-                               radius)
+        self.nbr = compact_csr(self.off, self.nbr, self.pos, self.length, self.inv_length, radius)
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """``(si, sj)``: each pair once (int32, ``si < sj``)."""
