@@ -1,9 +1,11 @@
-"""Cell lists and the neighbour pair list.
+"""Cell lists, the neighbour pair list and the per-particle neighbour lists.
 
 ``find_pairs`` returns every pair ``(i, j)`` with ``i < j`` and ``r_ij < max(R_i, R_j)`` exactly
 once, for a per-particle radius ``R`` (the support radius ``H`` or a search radius above it).
 Time and memory are O(N) for a bounded neighbour number: particles are binned into cells no
-smaller than ``max(R)``, and each particle looks only at its own and the adjacent cells.
+smaller than ``max(R) / 2``, and each particle looks only at the cells within reach.
+:class:`NeighbourLists` turns the pairs into per-particle lists (each pair in both), which the
+gather passes of a step loop over (:func:`varsph.loops.gather_with`).
 This module knows nothing about physics.
 """
 
