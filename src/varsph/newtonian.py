@@ -138,7 +138,7 @@ def _signal_pass(kid: int, d: int):
 
 def _lists_of(domain: Domain, positions: np.ndarray, sm: Smoothing) -> NeighbourLists:
     """The neighbour lists of the smoothing's frame (built when its sums came from a pair list)."""
-    if sm.lists is None:
+    if sm.neighbour_lists() is None:
         o = sm.order
         sm.lists = NeighbourLists.build(domain, positions[o], sm.H[o])
     return sm.lists

@@ -243,6 +243,10 @@ class Simulation:
         if dt is None:
             dt = self.timestep()
         saved, step_rates, kind = self.state.copy(), self._step, self._step_kind
+        if step_rates is not None:
+            # the step builds its own lists: free the last ones first (peak memory; they are
+            # rebuilt on demand should these rates be needed again)
+            step_rates.smoothing.release_lists(self.domain)
         try:
             with threads_for(self.state.n):
                 self.integrator.step(self, float(dt))

@@ -68,8 +68,23 @@ class Smoothing:
 
     def _slots(self) -> tuple[np.ndarray, np.ndarray]:
         if self.slot_pairs is None:
-            self.slot_pairs = self.lists.pairs()
+            self.slot_pairs = self.neighbour_lists().pairs()
         return self.slot_pairs
+
+    def release_lists(self, domain: Domain) -> None:
+        """Free the neighbour lists (their memory); :meth:`neighbour_lists` rebuilds them."""
+        if self.lists is not None:
+            self.__dict__["_released"] = (domain, np.ascontiguousarray(
+                self.lists.pos[:, :domain.dimension]))
+            self.lists = None
+
+    def neighbour_lists(self) -> NeighbourLists | None:
+        """The neighbour lists (rebuilt after :meth:`release_lists`; ``None`` for sums over an
+        explicit pair list)."""
+        if self.lists is None and "_released" in self.__dict__:
+            domain, pos = self.__dict__.pop("_released")
+            self.lists = NeighbourLists.build(domain, pos, self.H[self.order])
+        return self.lists
 
     @property
     def pi(self) -> np.ndarray:
