@@ -261,6 +261,11 @@ class SRHeun:
     at every stage (antisymmetric pair terms), so ``sum nu S`` and ``sum nu e`` are conserved to
     rounding (SPEC §8). Second order, neither symplectic nor reversible.
 
+    With the dual-energy scheme (``state.entropy`` set, :attr:`~varsph.relativistic.
+    RelativisticFormulation.dual_energy` > 0) the entropy constants ``K`` are a further stage
+    variable with the rate ``dK/dt >= 0`` of the viscous heating (SPEC §7); being averaged with
+    non-negative weights, ``K`` never decreases. ``S`` and ``e_tilde`` are advanced as without it.
+
     The rates at ``y^{n+1}`` are evaluated at the end of the step, returned (for the time step)
     and reused as ``f(y^n)`` of the next step while the state is unchanged: two evaluations per
     step.
@@ -274,7 +279,8 @@ class SRHeun:
     @staticmethod
     def _key(state: SRState) -> tuple:
         return tuple(None if a is None else np.array(a, copy=True)
-                     for a in (state.positions, state.S, state.nu, state.thermal, state.alpha))
+                     for a in (state.positions, state.S, state.nu, state.thermal, state.alpha,
+                               state.entropy))
 
     def _cached(self, state: SRState):
         c = self._cache
@@ -290,7 +296,8 @@ class SRHeun:
     def step(self, form: RelativisticFormulation, domain: Domain, state: SRState,
              dt: float) -> SRRates:
         """Advance ``state`` (:class:`~varsph.relativistic.SRState`, energy form: ``thermal`` is
-        ``e_tilde`` or ``e``, ``alpha`` set) by ``dt`` in place; return the rates at the new state."""
+        ``e_tilde`` or ``e``, ``alpha`` set, ``entropy`` set with the dual-energy scheme) by ``dt``
+        in place; return the rates at the new state."""
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ConfigError(f"time step must be positive and finite, got {dt!r}")
         diss = form.dissipation
@@ -300,16 +307,18 @@ class SRHeun:
         if state.alpha is None:
             raise ConfigError("SRHeun needs state.alpha (the viscosity parameters)")
         r0, S0, th0, a0, nu = state.positions, state.S, state.thermal, state.alpha, state.nu
+        K0 = state.entropy
         k1 = self._cached(state)
         if k1 is None:
-            k1 = form.evaluate(domain, r0, S0, nu, th0, state.H, alpha=a0)
+            k1 = form.evaluate(domain, r0, S0, nu, th0, state.H, alpha=a0, entropy=K0)
         # predictor: y* = y^n + dt f(y^n)
         r1 = r0 + dt * k1.v
         domain.wrap(r1)
         S1 = S0 + dt * k1.dS_dt
         th1 = th0 + dt * k1.dthermal_dt
         a1 = diss.clip(a0 + dt * k1.dalpha_dt)
-        k2 = form.evaluate(domain, r1, S1, nu, th1, k1.smoothing_length, alpha=a1)
+        K1 = None if K0 is None else K0 + dt * k1.dentropy_dt
+        k2 = form.evaluate(domain, r1, S1, nu, th1, k1.smoothing_length, alpha=a1, entropy=K1)
         # corrector: y^{n+1} = y^n + dt/2 [f(y^n) + f(y*)]
         h = 0.5 * dt
         r2 = r0 + h * (k1.v + k2.v)
@@ -318,10 +327,12 @@ class SRHeun:
         state.S = S0 + h * (k1.dS_dt + k2.dS_dt)
         state.thermal = th0 + h * (k1.dthermal_dt + k2.dthermal_dt)
         state.alpha = diss.clip(a0 + h * (k1.dalpha_dt + k2.dalpha_dt))
+        if K0 is not None:
+            state.entropy = K0 + h * (k1.dentropy_dt + k2.dentropy_dt)
         state.time += dt
         state.step += 1
         rates = form.evaluate(domain, state.positions, state.S, nu, state.thermal,
-                              k2.smoothing_length, alpha=state.alpha)
+                              k2.smoothing_length, alpha=state.alpha, entropy=state.entropy)
         state.H = rates.smoothing_length
         self._cache = (self._key(state), rates)
         return rates

@@ -89,6 +89,9 @@ class SRPrimitives:
     """Conformal: entropy density ``(eps + P) / T`` (equals ``n`` in the entropy form)."""
     iterations: int = 0
     """Largest number of root-finder iterations over the particles."""
+    form: np.ndarray | None = None
+    """Dual-energy recovery (:func:`recover_dual`): ``(N,)`` int8, 0 where the energy form was
+    used, 1 where the entropy form was; ``None`` for a single-form recovery."""
 
 
 @dataclass
@@ -289,6 +292,38 @@ def _brent_energy(a, b, fa, fb, N, s, m, et, G, xtol, rtol, max_iter):
     return xcur, NOT_CONVERGED, max_iter
 
 
+@nb.njit(cache=True)
+def _energy_point(Ni, s, eti, G, max_iter):
+    """Energy-form Gamma-law recovery of one particle (SPEC §6.4): ``(P, gamma, U**2, status,
+    iterations)`` from ``N``, ``s = |S|`` and ``e_tilde``; ``N``, ``s``, ``e_tilde`` finite, ``N > 0``."""
+    marg = (eti - s) + 1.0  # e - |S|, without rounding 1 + e_tilde first
+    if eti < 0.0 or not marg > 0.0:
+        return np.nan, 1.0, 0.0, ACAUSAL, 0
+    lo = max(0.0, -Ni * marg)  # = 0 once e > |S|
+    hi = (G - 1.0) * Ni * eti
+    flo, _, _ = _f_energy(lo, Ni, s, marg, eti, G)
+    if hi > lo:
+        fhi, _, _ = _f_energy(hi, Ni, s, marg, eti, G)
+    else:
+        fhi = flo
+    # f(hi) = 0 exactly at rest (u = e_tilde) and f(lo) = 0 for cold gas (u = 0): a
+    # bracket end that misses the sign by rounding (|f| <~ eps hi) is the root itself.
+    ftol = 16.0 * _EPS * hi
+    if 0.0 < fhi <= ftol:
+        fhi = 0.0
+    if -ftol <= flo < 0.0:
+        flo = 0.0
+    if flo < 0.0 or fhi > 0.0 or not (np.isfinite(flo) and np.isfinite(fhi)):
+        return np.nan, 1.0, 0.0, NO_BRACKET, 0
+    if hi > lo:
+        Pi, st, it = _brent_energy(lo, hi, flo, fhi, Ni, s, marg, eti, G, _EPS * hi, 4.0 * _EPS,
+                                   max_iter)
+    else:
+        Pi, st, it = lo, OK, 0
+    _, gam, U2 = _f_energy(Pi, Ni, s, marg, eti, G)
+    return Pi, gam, U2, st, it
+
+
 @nb.njit(cache=True, parallel=True)
 def _recover_energy_gamma_kernel(N, S, et, G, max_iter, nt):
     """Energy-form Gamma-law recovery: ``(v, gamma, U, n, P, status, iterations)``."""
@@ -300,7 +335,6 @@ def _recover_energy_gamma_kernel(N, S, et, G, max_iter, nt):
     P = np.full(m_p, np.nan)
     status = np.zeros(m_p, dtype=np.int8)
     iters = np.zeros(m_p, dtype=np.int32)
-    rtol = 4.0 * _EPS
     chunk = (m_p + nt - 1) // nt
     for t in nb.prange(nt):
         for i in range(t * chunk, min(m_p, (t + 1) * chunk)):
@@ -313,35 +347,11 @@ def _recover_energy_gamma_kernel(N, S, et, G, max_iter, nt):
             if Ni <= 0.0:
                 status[i] = NON_POSITIVE_DENSITY
                 continue
-            marg = (eti - s) + 1.0  # e - |S|, without rounding 1 + e_tilde first
-            if eti < 0.0 or not marg > 0.0:
-                status[i] = ACAUSAL
-                continue
-            lo = max(0.0, -Ni * marg)  # = 0 once e > |S|
-            hi = (G - 1.0) * Ni * eti
-            flo, _, _ = _f_energy(lo, Ni, s, marg, eti, G)
-            if hi > lo:
-                fhi, _, _ = _f_energy(hi, Ni, s, marg, eti, G)
-            else:
-                fhi = flo
-            # f(hi) = 0 exactly at rest (u = e_tilde) and f(lo) = 0 for cold gas (u = 0): a
-            # bracket end that misses the sign by rounding (|f| <~ eps hi) is the root itself.
-            ftol = 16.0 * _EPS * hi
-            if 0.0 < fhi <= ftol:
-                fhi = 0.0
-            if -ftol <= flo < 0.0:
-                flo = 0.0
-            if flo < 0.0 or fhi > 0.0 or not (np.isfinite(flo) and np.isfinite(fhi)):
-                status[i] = NO_BRACKET
-                continue
-            if hi > lo:
-                Pi, st, it = _brent_energy(lo, hi, flo, fhi, Ni, s, marg, eti, G,
-                                           _EPS * hi, rtol, max_iter)
-            else:
-                Pi, st, it = lo, OK, 0
+            Pi, gam, U2, st, it = _energy_point(Ni, s, eti, G, max_iter)
             status[i] = st
             iters[i] = it
-            _, gam, U2 = _f_energy(Pi, Ni, s, marg, eti, G)
+            if st == ACAUSAL or st == NO_BRACKET:
+                continue
             Q = 1.0 + eti + Pi / Ni
             for k in range(d):
                 v[i, k] = S[i, k] / Q
@@ -350,6 +360,83 @@ def _recover_energy_gamma_kernel(N, S, et, G, max_iter, nt):
             n[i] = Ni / gam
             P[i] = Pi
     return v, lor, Uo, n, P, status, iters
+
+
+@nb.njit(cache=True, inline="always")
+def _cold_excess(s, eti):
+    """``e - sqrt(1 + |S|**2)``: the energy per base above that of dust (``P = 0``) with the same
+    momentum (SPEC §6.2 with ``w = 1``: ``S = U``, ``e = gamma``), from ``s = |S|`` and
+    ``e_tilde = e - 1`` without cancelling the rest mass. It is ``>= 0`` for every physical
+    Gamma-law state (``e**2 - S**2 >= 1``, SPEC §6.4) and is the energy-form recovery's thermal
+    signal: ``u`` is recovered to about ``eps_mach e_tilde / cold_excess`` relative."""
+    return eti - s * s / (1.0 + np.sqrt(1.0 + s * s))
+
+
+@nb.njit(cache=True, parallel=True)
+def _recover_dual_gamma_kernel(N, S, et, K, G, eta, tol, max_iter, nt):
+    """Dual-energy Gamma-law recovery (SPEC §6.4 "dual-energy switch", :func:`recover_dual`): the
+    energy form where ``_cold_excess(|S|, e_tilde) >= eta e_tilde``, else the entropy form from
+    ``(N, S, K)``.
+
+    Returns ``(v, gamma, U, n, P, form, status, iterations)``; ``form`` is 0 (energy) or 1
+    (entropy). There is no fallback: a particle whose chosen form fails keeps its status code.
+    """
+    m_p, d = S.shape
+    v = np.zeros((m_p, d))
+    lor = np.ones(m_p)
+    Uo = np.zeros(m_p)
+    n = np.full(m_p, np.nan)
+    P = np.full(m_p, np.nan)
+    form = np.zeros(m_p, dtype=np.int8)
+    status = np.zeros(m_p, dtype=np.int8)
+    iters = np.zeros(m_p, dtype=np.int32)
+    chunk = (m_p + nt - 1) // nt
+    for t in nb.prange(nt):
+        for i in range(t * chunk, min(m_p, (t + 1) * chunk)):
+            Ni = N[i]
+            s = _norm_row(S, i)
+            eti = et[i]
+            Ki = K[i]
+            if not (np.isfinite(Ni) and np.isfinite(s) and np.isfinite(eti) and np.isfinite(Ki)):
+                status[i] = NON_FINITE
+                continue
+            if Ni <= 0.0:
+                status[i] = NON_POSITIVE_DENSITY
+                continue
+            if Ki < 0.0:
+                status[i] = BAD_ENTROPY
+                continue
+            if _cold_excess(s, eti) >= eta * eti:  # hot enough: energy form (conservative)
+                Pi, gam, U2, st, it = _energy_point(Ni, s, eti, G, max_iter)
+                status[i] = st
+                iters[i] = it
+                if st == ACAUSAL or st == NO_BRACKET:
+                    continue
+                Q = 1.0 + eti + Pi / Ni
+                for k in range(d):
+                    v[i, k] = S[i, k] / Q
+                lor[i] = gam
+                Uo[i] = np.sqrt(U2)
+                n[i] = Ni / gam
+                P[i] = Pi
+                continue
+            form[i] = 1  # cold and fast: entropy form from K
+            if s == 0.0:
+                n[i] = Ni
+                P[i] = Ki * Ni**G
+                continue
+            U, st, it = _solve_U(Ni, s, Ki, _KIND_GAMMA, G, tol, max_iter)
+            status[i] = st
+            iters[i] = it
+            gam = np.sqrt(1.0 + U * U)
+            speed = U / gam
+            for k in range(d):
+                v[i, k] = S[i, k] / s * speed
+            lor[i] = gam
+            Uo[i] = U
+            n[i] = Ni / gam
+            P[i] = Ki * n[i] ** G
+    return v, lor, Uo, n, P, form, status, iters
 
 
 # --------------------------------------------------------------------------------------------
@@ -508,6 +595,84 @@ def recover_energy(N: np.ndarray, S: np.ndarray, eos: SREos, *, e_tilde: np.ndar
     u = P / ((eos.gamma - 1.0) * n)
     return SRPrimitives(v=v, gamma=lor, U=U, n=n, P=P, w=eos.enthalpy(u), u=u,
                         iterations=int(iters.max()) if m else 0)
+
+
+DUAL_ENERGY_ETA = 1e-3
+"""Default threshold ``eta`` of the dual-energy switch (:func:`recover_dual`): the energy form is
+used where the thermal excess is at least ``eta`` of ``e_tilde``. As in the dual-energy schemes of
+grid codes (Bryan et al. 1995, ``eta_1 = 1e-3``)."""
+
+
+def recover_dual(N: np.ndarray, S: np.ndarray, eos: SRIdealGas, *, e_tilde: np.ndarray,
+                 K: np.ndarray, eta: float = DUAL_ENERGY_ETA, tol: float = 1e-12,
+                 max_iter: int = 200) -> SRPrimitives:
+    """Dual-energy conserved -> primitive recovery of the Gamma-law gas (SPEC §6.4: "use the
+    entropy formulation, or a dual-energy switch, there").
+
+    The state carries both the energy per base ``e_tilde = e - 1`` (evolved conservatively) and
+    the entropy constant ``K`` (``P = K n**Gamma``, evolved by the viscous heating, SPEC §7). Per
+    particle, from the conserved state alone, with the thermal excess over dust of the same
+    momentum ``X = e - sqrt(1 + |S|**2)`` (``>= 0`` for physical states, SPEC §6.4):
+
+    * ``X >= eta e_tilde``: the energy form (:func:`recover_energy`, Brent on ``f(P)``);
+    * ``X < eta e_tilde``: the entropy form (:func:`recover_entropy`, ``U`` from ``(N, S, K)``).
+
+    ``X / e_tilde`` is the fraction of ``e - 1`` that is thermal. The energy form recovers ``u``
+    from that fraction, so rounding (and any truncation error of the time integration) in ``e`` is
+    amplified by ``e_tilde / X``: a cold inflow with Lorentz factor ``W`` and ``u << 1`` has
+    ``X / e_tilde ~ Gamma u``, and the energy form fails there (``e <= |S|``, no pressure root) once
+    ``W`` is large. At rest ``X = e_tilde``, so the energy form is always used for gas at rest and
+    for hot gas. There is no fallback between the forms: a particle whose chosen form fails
+    raises, and ``eta = 0`` is the energy form wherever ``X >= 0``.
+
+    Parameters
+    ----------
+    N, S:
+        ``(N,)`` lab-frame density, ``(N, d)`` canonical momentum per unit base.
+    eos:
+        :class:`SRIdealGas`.
+    e_tilde:
+        ``(N,)`` energy per base without the rest mass, ``e - 1``.
+    K:
+        ``(N,)`` entropy constants, ``>= 0``.
+    eta:
+        Threshold of the switch, in ``[0, 1)``.
+    tol, max_iter:
+        Newton tolerance of the entropy form (:func:`recover_entropy`) and the iteration limit of
+        either form.
+
+    Returns
+    -------
+    :class:`SRPrimitives` with ``form`` set: ``(N,)`` int8, 0 where the energy form was used,
+    1 where the entropy form was.
+
+    Raises
+    ------
+    StateError
+        Non-finite input, ``N <= 0``, ``K < 0``, or a particle whose chosen form finds no state
+        (``e <= |S|``, no pressure root); the message names the first such particle.
+    ConvergenceError
+        No convergence within ``max_iter``.
+    """
+    if not isinstance(eos, SRIdealGas):
+        raise ConfigError(f"recover_dual needs the Gamma-law gas (SRIdealGas), got {eos!r}")
+    if not (isinstance(eta, int | float) and 0.0 <= eta < 1.0):
+        raise ConfigError(f"dual_energy threshold eta must be in [0, 1), got {eta!r}")
+    N, S = _as_state(N, S)
+    m = N.shape[0]
+    et = _per_particle("e_tilde", e_tilde, m)
+    Kp = _per_particle("K", K, m)
+    v, lor, U, n, P, form, status, iters = _recover_dual_gamma_kernel(
+        N, S, et, Kp, eos.gamma, float(eta), float(tol), int(max_iter), _threads(m))
+    bad = np.flatnonzero(status)
+    if bad.size:
+        chosen = "entropy form" if form[bad[0]] else "energy form"
+        _raise_first(status, N, S, {"e": 1.0 + et, "e_tilde": et, "K": Kp},
+                     f"dual-energy ({chosen}, chosen by e - sqrt(1 + S^2) "
+                     f"{'<' if form[bad[0]] else '>='} {eta:g} e_tilde)")
+    u = P / ((eos.gamma - 1.0) * n)
+    return SRPrimitives(v=v, gamma=lor, U=U, n=n, P=P, w=eos.enthalpy(u), u=u,
+                        iterations=int(iters.max()) if m else 0, form=form)
 
 
 def _recover_energy_conformal(N: np.ndarray, S: np.ndarray, e: np.ndarray,
@@ -727,6 +892,9 @@ class SRRates:
     conduction: np.ndarray | None = None
     """``de/dt`` from the artificial conductivity (SPEC §7) [energy per base / time];
     ``sum nu conduction = 0``."""
+    dentropy_dt: np.ndarray | None = None
+    """Dual energy: ``dK/dt = (Gamma - 1) gamma n**(1 - Gamma) viscous_heating`` (SPEC §7), ``>= 0``
+    [entropy constant / time]; ``None`` when the state carries no ``K``."""
 
 
 class RelativisticFormulation:
@@ -766,12 +934,19 @@ class RelativisticFormulation:
         variable is the energy per base (``e_tilde = e - 1`` for the Gamma-law gas, ``e`` for the
         conformal gas; :attr:`thermal` is ``"energy"``) and is recovered by :func:`recover_energy`;
         without it, the entropy constants ``K`` (``"entropy"``, :func:`recover_entropy`).
+    dual_energy:
+        Threshold ``eta`` of the dual-energy switch (Gamma-law gas with dissipation only; ``0``
+        turns it off). When positive, the state also carries ``K`` (:meth:`evaluate`'s
+        ``entropy``), evolved by the viscous heating (:attr:`SRRates.dentropy_dt`), and the
+        primitives come from :func:`recover_dual`: the energy form where the thermal excess
+        ``e - sqrt(1 + S**2)`` is at least ``eta e_tilde``, the entropy form elsewhere (cold,
+        fast gas). ``S`` and ``e`` are evolved as without it, so their sums stay conserved.
     """
 
     def __init__(self, kernel: str = "M4", dimension: int = 1, base: str = "baryon",
                  reference: str = "base", eos: SREos | None = None, eta: float | None = None,
                  h_tolerance: float = 1e-10, fixed_h: bool = False,
-                 dissipation: Dissipation | None = None) -> None:
+                 dissipation: Dissipation | None = None, dual_energy: float = 0.0) -> None:
         from .newtonian import default_eta
 
         self.kernel = Kernel(kernel, dimension)
@@ -801,6 +976,12 @@ class RelativisticFormulation:
             raise ConfigError("reference 'entropy_weighted' needs the entropy form (ideal flow); "
                               "with dissipation use 'base' or 'energy'")
         self.dissipation = dissipation
+        if not (isinstance(dual_energy, int | float) and 0.0 <= dual_energy < 1.0):
+            raise ConfigError(f"dual_energy must be a threshold in [0, 1), got {dual_energy!r}")
+        if dual_energy > 0.0 and (dissipation is None or not isinstance(eos, SRIdealGas)):
+            raise ConfigError("dual_energy needs the energy form of the Gamma-law gas "
+                              "(base='baryon' with dissipation)")
+        self.dual_energy = float(dual_energy)
 
     @property
     def gamma(self) -> float | None:
@@ -873,16 +1054,20 @@ class RelativisticFormulation:
         return solve_smoothing_length(domain, positions, x, z, H, self.kernel.id, self.eta,
                                       tol=self.h_tolerance)
 
-    def primitives(self, N: np.ndarray, S: np.ndarray, K: np.ndarray | None) -> SRPrimitives:
+    def primitives(self, N: np.ndarray, S: np.ndarray, K: np.ndarray | None,
+                   entropy: np.ndarray | None = None) -> SRPrimitives:
         """Recovery (SPEC §6.4) of ``v, gamma, n, P, w`` from ``(N, S, thermal)``.
 
         Entropy form: :func:`recover_entropy` with ``K``. Energy form (dissipation on):
         :func:`recover_energy` with ``e_tilde`` (Gamma-law) or ``e`` (conformal) passed as ``K``;
         for the conformal gas ``w`` is then the enthalpy per base ``(eps + P) / n = 4 P / n``
-        (``= T`` only while ``nu`` is still the entropy, ``s = n``).
+        (``= T`` only while ``nu`` is still the entropy, ``s = n``). With :attr:`dual_energy`:
+        :func:`recover_dual` with ``e_tilde`` and the entropy constants ``entropy``.
         """
         if self.thermal == "entropy":
             return recover_entropy(N, S, self.eos, K)
+        if self.dual_energy > 0.0:  # SPEC §6.4 dual-energy switch, K carried as ``entropy``
+            return recover_dual(N, S, self.eos, e_tilde=K, K=entropy, eta=self.dual_energy)
         if isinstance(self.eos, SRIdealGas):
             return recover_energy(N, S, self.eos, e_tilde=K)
         prim = recover_energy(N, S, self.eos, e=K)
@@ -965,7 +1150,8 @@ class RelativisticFormulation:
     # ---------------------------------------------------------------- evaluation
     def evaluate(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                  thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None,
-                 smoothing: Smoothing | None = None, alpha: np.ndarray | None = None) -> SRRates:
+                 smoothing: Smoothing | None = None, alpha: np.ndarray | None = None,
+                 entropy: np.ndarray | None = None) -> SRRates:
         """Rates of change and primitives for an SR state (SPEC §6.3, with dissipation §7).
 
         Parameters
@@ -988,10 +1174,15 @@ class RelativisticFormulation:
             Reuse a smoothing pass made for the same positions and weights ``x``.
         alpha:
             ``(N,)`` viscosity parameters; required with dissipation, ignored without.
+        entropy:
+            ``(N,)`` entropy constants ``K >= 0`` carried beside ``e_tilde``; required with
+            :attr:`dual_energy`, not allowed otherwise.
 
         With dissipation, ``dS_dt`` and ``de_dt`` include the viscous and conductive parts, and
         ``dthermal_dt`` (``= de_dt``), ``alpha``, ``dalpha_dt``, ``viscous_heating`` and
-        ``conduction`` are set; in the entropy form ``dthermal_dt`` is zero.
+        ``conduction`` are set; in the entropy form ``dthermal_dt`` is zero. With
+        :attr:`dual_energy`, ``dentropy_dt`` is set and ``primitives.form`` says which form
+        recovered each particle.
         """
         n_p = np.shape(nu)[0]
         d = self.dimension
@@ -1000,9 +1191,10 @@ class RelativisticFormulation:
             if alpha is None:
                 raise ConfigError("dissipation is on but no alpha (viscosity parameter) was given")
             alpha = _per_particle("alpha", alpha, n_p)
+        entropy = self._check_entropy(entropy, n_p)
         with threads_for(n_p):
             pos, nu, x, z, sm, N, prim = self._densities(domain, positions, S, nu, thermal, H, x,
-                                                         smoothing)
+                                                         smoothing, entropy)
             if diss is None:
                 e, et = self.energy_per_base(prim, N)
             else:  # the state's own energy (SPEC §6.4: evolve e_tilde so the rest mass stays out)
@@ -1047,17 +1239,41 @@ class RelativisticFormulation:
         rates.alpha = alpha
         with np.errstate(divide="ignore"):  # c = 0 (cold gas): no decay, tau = inf
             rates.dalpha_dt = diss.alpha_rate(alpha, div_v, sm.H, c)
+        if entropy is not None:
+            # SPEC §7: dK/dt = (Gamma - 1) gamma n^(1 - Gamma) (de/dt - v . dS/dt)_diss, from the
+            # first law T ds = du|_n = n^(Gamma-1) dK / (Gamma - 1) and (de - v . dS)_diss = T ds
+            # / gamma per base. Only the viscous heating (>= 0 for every particle, SPEC §7) is a
+            # source, so K never decreases; the conduction, a flux with sum nu q = 0 that acts
+            # where the flow is hot (energy form), enters e alone.
+            G = self.eos.gamma
+            rates.dentropy_dt = ((G - 1.0) * prim.gamma * prim.n ** (1.0 - G)
+                                 * rates.viscous_heating)
         return rates
+
+    def _check_entropy(self, entropy: np.ndarray | None, n_p: int) -> np.ndarray | None:
+        """The dual-energy ``K`` checked against :attr:`dual_energy` (finite, ``>= 0``)."""
+        if self.dual_energy == 0.0:
+            if entropy is not None:
+                raise ConfigError("entropy (K) is carried only with dual_energy > 0")
+            return None
+        if entropy is None:
+            raise ConfigError("dual_energy is on but no entropy constants K (entropy) were given")
+        K = _per_particle("entropy", entropy, n_p)
+        ok = np.isfinite(K) & (K >= 0.0)
+        if not ok.all():
+            i = int(np.flatnonzero(~ok)[0])
+            raise StateError(f"particle {i}: entropy constant K must be finite and >= 0, got {K[i]!r}")
+        return K
 
     def _densities(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                    thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None,
-                   smoothing: Smoothing | None):
+                   smoothing: Smoothing | None, entropy: np.ndarray | None = None):
         """Checked inputs, weights, smoothing, ``N`` and primitives: ``(pos, nu, x, z, sm, N, prim)``."""
         pos, S, nu, K = self._check_inputs(positions, S, nu, thermal)
         x, z, sm = self._smoothing_for(domain, pos, S, nu, K, H, x, smoothing)
         N = nu * sm.y / x  # SPEC §6.1
         _check_density(N)
-        return pos, nu, x, z, sm, N, self.primitives(N, S, K)
+        return pos, nu, x, z, sm, N, self.primitives(N, S, K, entropy)
 
     def velocity(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                  thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None,
@@ -1219,6 +1435,7 @@ class RelativisticFormulation:
             "h_tolerance": self.h_tolerance,
             "fixed_h": self.fixed_h,
             "dissipation": None if self.dissipation is None else self.dissipation.to_dict(),
+            "dual_energy": self.dual_energy,
         }
 
 
@@ -1238,7 +1455,9 @@ class SRState:
     constants ``K`` (Gamma-law) or ``None`` (conformal) in the entropy form, ``e_tilde = e - 1``
     (Gamma-law) or ``e`` (conformal) in the energy form (dissipation on). ``H`` holds the last
     solved support radii (the next solve's starting guess, or the fixed values). ``alpha``:
-    ``(N,)`` viscosity parameters with dissipation, else ``None``.
+    ``(N,)`` viscosity parameters with dissipation, else ``None``. ``entropy``: ``(N,)`` entropy
+    constants ``K`` carried beside ``e_tilde`` by the dual-energy scheme
+    (:attr:`RelativisticFormulation.dual_energy`), else ``None``.
     """
 
     positions: np.ndarray
@@ -1249,8 +1468,10 @@ class SRState:
     time: float = 0.0
     step: int = 0
     alpha: np.ndarray | None = None
+    entropy: np.ndarray | None = None
 
     def copy(self) -> SRState:
         return SRState(self.positions.copy(), self.S.copy(), self.nu.copy(),
                        None if self.thermal is None else self.thermal.copy(), self.H.copy(),
-                       self.time, self.step, None if self.alpha is None else self.alpha.copy())
+                       self.time, self.step, None if self.alpha is None else self.alpha.copy(),
+                       None if self.entropy is None else self.entropy.copy())

@@ -21,7 +21,7 @@ from .domain import Domain
 from .eos import ConformalGas, SRIdealGas
 from .errors import ConfigError, StateError
 from .integrators import approach_timestep
-from .relativistic import RelativisticFormulation, SRRates, SRState
+from .relativistic import DUAL_ENERGY_ETA, RelativisticFormulation, SRRates, SRState
 from .simulation import Simulation, dissipation_settings
 
 
@@ -71,6 +71,7 @@ class RelativisticSimulation(Simulation):
         eta: float | None = None,
         smoothing_length: Any = None,
         dissipation: Dissipation | dict[str, Any] | bool | None = None,
+        dual_energy: float | None = None,
         courant: float = 0.3,
         dt: float | None = None,
         parameters: dict[str, Any] | None = None,
@@ -92,6 +93,10 @@ class RelativisticSimulation(Simulation):
         dissipation:
             ``None``/``False`` (ideal flow: generalised leapfrog), ``True`` or settings (SR
             viscosity and conductivity, energy form, Heun's method).
+        dual_energy:
+            Threshold of the dual-energy switch (:func:`~varsph.relativistic.recover_dual`); the
+            state then also carries ``K``. ``None``: ``DUAL_ENERGY_ETA`` (1e-3) for the Gamma-law
+            gas with dissipation, off otherwise; ``0`` turns it off (energy form everywhere).
         """
         from .simulation import _as_array, estimate_smoothing_length
 
@@ -101,6 +106,10 @@ class RelativisticSimulation(Simulation):
         kwargs: dict[str, Any] = {}
         if dissipation is not None:
             kwargs["dissipation"] = dissipation
+            if base == "baryon":
+                kwargs["dual_energy"] = DUAL_ENERGY_ETA if dual_energy is None else dual_energy
+        if dual_energy and "dual_energy" not in kwargs:
+            raise ConfigError("dual_energy needs the Gamma-law gas (base='baryon') with dissipation")
         try:
             form = RelativisticFormulation(kernel=kernel, dimension=dimension, base=base,
                                            reference=reference, eos=eos, eta=eta, **kwargs)
@@ -131,6 +140,8 @@ class RelativisticSimulation(Simulation):
                         thermal=None if thermal is None else np.ascontiguousarray(thermal), H=H)
         if alpha is not None:
             state.alpha = alpha
+        if getattr(form, "dual_energy", 0.0) > 0.0:
+            state.entropy = Karr.copy()
         return cls(domain, form, state, courant=courant, dt=dt, parameters=parameters)
 
     @classmethod
@@ -144,13 +155,16 @@ class RelativisticSimulation(Simulation):
             kwargs["dissipation"] = Dissipation(**f["dissipation"])
         form = RelativisticFormulation(kernel=f["kernel"], dimension=domain.dimension, base=f["base"],
                                        reference=f["reference"], eos=eos, eta=f["eta"],
-                                       h_tolerance=f["h_tolerance"], fixed_h=f["fixed_h"], **kwargs)
+                                       h_tolerance=f["h_tolerance"], fixed_h=f["fixed_h"],
+                                       dual_energy=f.get("dual_energy", 0.0), **kwargs)
         g, rs = data["fields"], data["restart"]
         state = SRState(positions=g["Coordinates"], S=np.ascontiguousarray(rs["S"]), nu=g["Masses"],
                         thermal=rs.get("Thermal"), H=rs["SmoothingLength"], time=data["time"],
                         step=data["step"])
         if "Alpha" in rs:
             state.alpha = rs["Alpha"]
+        if "Entropy" in rs:
+            state.entropy = np.ascontiguousarray(rs["Entropy"])
         integ = cfg["integrator"]
         return cls(domain, form, state, ids=g["ParticleIDs"], courant=integ["courant"], dt=integ["dt"],
                    parameters=cfg.get("parameters"))
@@ -165,8 +179,12 @@ class RelativisticSimulation(Simulation):
         return int(self.state.nu.size)
 
     def _alpha_kw(self) -> dict[str, Any]:
-        alpha = getattr(self.state, "alpha", None)
-        return {} if alpha is None else {"alpha": alpha}
+        out = {}
+        for name in ("alpha", "entropy"):
+            arr = getattr(self.state, name, None)
+            if arr is not None:
+                out[name] = arr
+        return out
 
     def _evaluate(self, **_: Any) -> SRRates:
         s = self.state
@@ -286,7 +304,7 @@ class RelativisticSimulation(Simulation):
     def restart_arrays(self, smoothing_guess: np.ndarray) -> dict[str, np.ndarray | None]:
         s = self.state
         return {"SmoothingLength": smoothing_guess, "S": s.S, "Thermal": s.thermal,
-                "Alpha": getattr(s, "alpha", None)}
+                "Alpha": getattr(s, "alpha", None), "Entropy": getattr(s, "entropy", None)}
 
     @property
     def internal_energy(self) -> np.ndarray:

@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import ConfigError
 from ._base import Problem, check_common, dissipation_from
 from .acoustic_wave import fit_wave_speed
-from .sr_shock_tube import SR_COMMON
+from .sr_shock_tube import SR_COMMON, dual_energy_from
 
 PARAMETERS: dict[str, tuple[Any, str]] = {
     "base": ("baryon", "base quantity: baryon (Gamma-law gas) or entropy (conformal gas, mu = 0)"),
@@ -65,7 +65,8 @@ def build(p: dict[str, Any]):
     sim = RelativisticSimulation.from_primitives(
         pos, np.zeros((n, 1)), np.full(n, nu), dimension=1, K=K, box=[1.0], periodic=True,
         kernel=p["kernel"], base=p["base"], reference=p["reference"], gamma=p["gamma"],
-        eta=p["eta"], courant=p["courant"], dissipation=dissipation_from(p))
+        eta=p["eta"], courant=p["courant"], dissipation=dissipation_from(p),
+        dual_energy=dual_energy_from(p, p["base"]))
     sim.reference_positions = x0
     return sim
 

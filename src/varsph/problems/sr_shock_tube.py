@@ -24,6 +24,9 @@ SR_COMMON: dict[str, tuple[Any, str]] = {
                           "energy (x = nu e, experimental)"),
     "gamma": (5.0 / 3.0, "adiabatic index Gamma, in (1, 2]"),
     "viscosity": (True, "SR artificial viscosity and conductivity (SPEC §7; energy form, Heun)"),
+    "dual_energy": (1e-3, "dual-energy threshold eta (with viscosity, Gamma-law): energy-form "
+                          "recovery where e - sqrt(1 + S^2) >= eta (e - 1), entropy form (K "
+                          "carried) elsewhere; 0 = energy form everywhere"),
 }
 """Parameters shared by the SR problems (they replace the Newtonian meanings of the same names)."""
 
@@ -43,6 +46,17 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "dimension": (1, "1 (tube) or 2 (slab periodic across; carries the transverse velocity)"),
     "layers": (8, "2-D: lattice rows across the slab on the low-density side"),
 }
+
+
+def dual_energy_from(p: dict[str, Any], base: str = "baryon") -> float | None:
+    """The ``dual_energy`` threshold for ``from_primitives``: ``p["dual_energy"]`` where the run has
+    an energy form of the Gamma-law gas (viscosity on, baryon base), else ``None`` (not used)."""
+    if not p.get("viscosity", False) or base != "baryon":
+        return None
+    eta = p["dual_energy"]
+    if not (math.isfinite(eta) and 0.0 <= eta < 1.0):
+        raise ConfigError(f"dual_energy must be in [0, 1), got {eta!r}")
+    return eta
 
 
 def _check_speeds(p: dict[str, Any], sides: tuple[str, ...] = ("left", "right")) -> None:
@@ -125,7 +139,8 @@ def tube(p: dict[str, Any], left: tuple[float, float, float, float],
     return RelativisticSimulation.from_primitives(
         np.concatenate(pos), np.concatenate(vel), nu, dimension=d, K=np.concatenate(K), box=box,
         periodic=True, kernel=p["kernel"], base="baryon", reference=p["reference"], gamma=g,
-        eta=p["eta"], courant=p["courant"], dissipation=dissipation_from(p))
+        eta=p["eta"], courant=p["courant"], dissipation=dissipation_from(p),
+        dual_energy=dual_energy_from(p))
 
 
 def states(p: dict[str, Any]) -> tuple[tuple[float, ...], tuple[float, ...]]:
