@@ -10,6 +10,7 @@ from varsph.errors import ConfigError, ConvergenceError, StateError
 from varsph.relativistic import (
     conserved_from_primitive,
     lorentz_factor,
+    recover_dual,
     recover_energy,
     recover_entropy,
 )
@@ -381,3 +382,63 @@ def test_forward_map_rejects_superluminal_and_bad_primitives():
         conserved_from_primitive(eos, v[:1], n=np.zeros(1), u=np.ones(1))
     with pytest.raises(StateError, match=r"particle 0: T"):
         conserved_from_primitive(ConformalGas(), v[:1], T=np.array([-1.0]))
+
+
+# ------------------------------------------------------------------------- dual-energy switch
+
+
+def test_dual_recovery_picks_the_form_by_the_thermal_excess():
+    """recover_dual (SPEC §6.4 dual-energy switch): the form is the explicit rule X >= eta e_tilde
+    (energy) with X = e - sqrt(1 + S^2); energy-form particles equal recover_energy bit for bit,
+    entropy-form ones recover_entropy (U bit for bit, P to rounding). States at rest and hot, slow states take the energy form;
+    cold, fast states (u = 1e-8, gamma |v| in [10, 1e4]) the entropy form, with P to 1e-12 where
+    the energy form alone loses most digits."""
+    rng = np.random.default_rng(50)
+    eos = SRIdealGas(5.0 / 3.0)
+    v, n, u, _ = gamma_law_states(rng, eos, 3, U_max=1e3, log_u=(-8.0, 2.0))
+    v[:10] = 0.0  # at rest: e_tilde is all thermal
+    c = conserved_from_primitive(eos, v, n=n, u=u)
+    K = eos.entropy_from_internal_energy(n, u)
+    p = recover_dual(c.N, c.S, eos, e_tilde=c.e_tilde, K=K)
+    s = np.linalg.norm(c.S, axis=1)
+    X = c.e_tilde - s * s / (1.0 + np.sqrt(1.0 + s * s))
+    assert np.array_equal(p.form == 1, X < 1e-3 * c.e_tilde)
+    assert 0.2 < p.form.mean() < 0.8
+    assert not p.form[:10].any() and not p.form[(p.gamma < 2.0) & (u > 0.1)].any()
+    e, q = p.form == 0, recover_energy(c.N, c.S, eos, e_tilde=c.e_tilde)
+    assert np.array_equal(p.P[e], q.P[e]) and np.array_equal(p.v[e], q.v[e])
+    q = recover_entropy(c.N, c.S, eos, K)
+    assert np.array_equal(p.U[~e], q.U[~e]) and rel(p.P[~e], q.P[~e]) <= 4 * EPS  # K n^Gamma
+
+    v = random_velocities(rng, M, 3, 1e4)
+    v = v[lorentz_factor(v) * np.linalg.norm(v, axis=1) > 10.0]
+    n = np.ones(v.shape[0])
+    u = np.full(n.size, 1e-8)
+    c = conserved_from_primitive(eos, v, n=n, u=u)
+    K = eos.entropy_from_internal_energy(n, u)
+    p = recover_dual(c.N, c.S, eos, e_tilde=c.e_tilde, K=K)
+    assert p.form.all()
+    assert rel(p.P, eos.pressure(n, u)) < 1e-12 and rel(p.u, u) < 1e-12
+
+
+def test_dual_recovery_threshold_and_errors():
+    """The threshold is explicit: eta = 0 is the energy form wherever e >= sqrt(1 + S^2); e < 1,
+    bad K and eta are refused naming the particle or the parameter."""
+    eos = SRIdealGas(5.0 / 3.0)
+    v = np.array([[0.999], [0.0], [0.5]])
+    n = np.array([1.0, 2.0, 3.0])
+    u = np.array([1e-6, 1.0, 0.3])
+    c = conserved_from_primitive(eos, v, n=n, u=u)
+    K = eos.entropy_from_internal_energy(n, u)
+    assert recover_dual(c.N, c.S, eos, e_tilde=c.e_tilde, K=K).form.tolist() == [1, 0, 0]
+    assert recover_dual(c.N, c.S, eos, e_tilde=c.e_tilde, K=K, eta=0.0).form.tolist() == [0, 0, 0]
+    et = c.e_tilde.copy()
+    et[2] = -1e-3
+    with pytest.raises(StateError, match=r"particle 2: dual-energy .* e < 1"):
+        recover_dual(c.N, c.S, eos, e_tilde=et, K=K)
+    with pytest.raises(StateError, match="particle 1: .*entropy constant K"):
+        recover_dual(c.N, c.S, eos, e_tilde=c.e_tilde, K=np.array([1.0, -1.0, 1.0]))
+    with pytest.raises(ConfigError, match="eta must be in"):
+        recover_dual(c.N, c.S, eos, e_tilde=c.e_tilde, K=K, eta=1.0)
+    with pytest.raises(ConfigError, match="Gamma-law gas"):
+        recover_dual(c.N, c.S, ConformalGas(), e_tilde=c.e_tilde, K=K)

@@ -234,6 +234,41 @@ def test_heun_conserves_momentum_and_energy(base):
     assert form.totals(dom, st.positions, st.S, st.nu, st.thermal, st.H)["energy"] == E
 
 
+def test_heun_dual_energy_conserves_and_K_never_decreases():
+    """Dual energy on (eta = 0.01, Gamma-law, gamma up to 3): 100 Heun steps keep sum nu S and
+    sum nu e_tilde to 1e-13 as without it; dK/dt >= 0 for every particle at every step, so K never
+    decreases; the state's K and the form of each particle come back with the rates."""
+    ideal, dom, st0 = sr_random_set(2, "baryon", "base", n=60, gamma_max=3.0)
+    v = ideal.evaluate(dom, st0.positions, st0.S, st0.nu, st0.thermal, st0.H).v
+    form = RelativisticFormulation(kernel="M4", dimension=2, dissipation=Dissipation(),
+                                   dual_energy=0.01)
+    S, th, H = form.initial_conditions(dom, st0.positions, v, st0.nu, st0.thermal, st0.H)
+    st = SRState(st0.positions, S, st0.nu, th, H, alpha=Dissipation().initial_alpha(60),
+                 entropy=st0.thermal.copy())
+    p0, p_scale, E0 = totals(st)
+    heun = sr_integrator(form)
+    dt = 0.1 * st.H.min()
+    dp = dE = 0.0
+    forms = set()
+    for _ in range(100):
+        K_before = st.entropy.copy()
+        r = heun.step(form, dom, st, dt)
+        assert r.dentropy_dt.min() >= 0.0 and np.all(st.entropy >= K_before)
+        forms.update(np.unique(r.primitives.form).tolist())
+        p, _, E = totals(st)
+        dp = max(dp, float(np.linalg.norm(p - p0)) / p_scale)
+        dE = max(dE, abs(E / E0 - 1.0))
+    assert dp <= 1e-13 and dE <= 1e-13
+    assert forms == {0, 1}  # both forms in use
+    assert np.any(st.entropy > st0.thermal)  # heated somewhere
+    with pytest.raises(ConfigError, match="no entropy constants K"):
+        form.evaluate(dom, st.positions, st.S, st.nu, st.thermal, st.H, alpha=st.alpha)
+    with pytest.raises(ConfigError, match="dual_energy needs the energy form"):
+        RelativisticFormulation(dual_energy=1e-3)
+    c = st.copy()
+    assert c.entropy is not st.entropy and np.array_equal(c.entropy, st.entropy)
+
+
 def test_energy_form_agrees_with_entropy_form_to_dt_squared():
     """No dissipation (alpha = alpha_u = 0), open blob with gamma up to 3: Heun on
     (r, S, e_tilde) converges at second order to the generalised-leapfrog solution on (r, S; K).

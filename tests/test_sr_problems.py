@@ -111,15 +111,39 @@ def test_marti_muller_1():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("W0", [2.0, 10.0, 30.0])
+@pytest.mark.parametrize("W0", [2.0, 10.0, 30.0, 100.0])
 def test_wall_shock_jump_within_2_percent(W0):
-    """VALIDATION R3 through the problem: density and specific internal energy next to the wall
-    within 2 % of the jump conditions (measured: W0 = 2: -0.40 %, +0.64 %; W0 = 10: -0.39 %,
-    +0.61 %; W0 = 30: -0.50 %, +0.73 %). W0 >= 50 stops with an unrecoverable cold inflow state."""
+    """VALIDATION R3 through the problem, dual energy on (eta = 1e-3): density and specific
+    internal energy next to the wall within 2 % of the jump conditions, sum nu S and sum nu e to
+    rounding. Measured (n = 400, 1 thread, 15-35 s each): W0 = 2: -0.40 %, +0.64 % (2364 steps);
+    W0 = 10: -0.39 %, +0.61 % (1312); W0 = 30: -0.50 %, +0.73 % (1177); W0 = 100: -0.84 %,
+    +1.02 % (1166). Without the dual-energy switch W0 >= 50 stops with an unrecoverable cold
+    inflow state. W0 = 200 and 300 run to the end but miss the jump by tens of per cent (the cold
+    precursor is still recovered from a K that the explicit viscous heating overshoots), and
+    W0 = 1000 does too: not covered yet."""
     sim = problems.get("sr_wall_shock").build(W0=W0)
     sim.run(sim.parameters["t_end"], snapshots=0, diagnostics_every=50)
     m = sr_shock_tube.measure_wall(sim)
     assert abs(m["density_error"]) < 0.02 and abs(m["internal_energy_error"]) < 0.02
+    assert sim.log.max_drift("momentum_drift") < 1e-13
+    assert sim.log.max_drift("energy_drift") < 1e-13
+    assert sim.state.entropy is not None and sim.rates().primitives.form.any()
+
+
+def test_wall_shock_dual_energy_restart_is_bit_identical(tmp_path):
+    """The dual-energy K travels in the restart arrays: W0 = 100, 100 particles, 40 steps in two
+    halves equal 40 steps in one run, bit for bit."""
+    p = problems.get("sr_wall_shock")
+    sim = p.build(W0=100.0, n=100)
+    t = 0.01
+    sim.run(t, tmp_path / "A", snapshots=2)
+    b = varsph.Simulation.from_snapshot(tmp_path / "A" / "snapshot_0001.h5")
+    assert b.state.entropy is not None and b.formulation.dual_energy == 1e-3
+    b.run(t, tmp_path / "B")
+    ra = varsph.load(tmp_path / "A" / "snapshot_0002.h5")
+    rb = varsph.load(tmp_path / "B" / "snapshot_0002.h5")
+    for key, arr in ra.fields.items():
+        assert np.array_equal(arr, rb.fields[key]), key
 
 
 def test_transverse_velocity_slab():

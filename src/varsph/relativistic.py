@@ -406,6 +406,9 @@ def _recover_dual_gamma_kernel(N, S, et, K, G, eta, tol, max_iter, nt):
             if Ki < 0.0:
                 status[i] = BAD_ENTROPY
                 continue
+            if eti < 0.0:  # e < 1: below the rest mass, no state in either form
+                status[i] = ACAUSAL
+                continue
             if _cold_excess(s, eti) >= eta * eti:  # hot enough: energy form (conservative)
                 Pi, gam, U2, st, it = _energy_point(Ni, s, eti, G, max_iter)
                 status[i] = st
@@ -622,8 +625,13 @@ def recover_dual(N: np.ndarray, S: np.ndarray, eos: SRIdealGas, *, e_tilde: np.n
     amplified by ``e_tilde / X``: a cold inflow with Lorentz factor ``W`` and ``u << 1`` has
     ``X / e_tilde ~ Gamma u``, and the energy form fails there (``e <= |S|``, no pressure root) once
     ``W`` is large. At rest ``X = e_tilde``, so the energy form is always used for gas at rest and
-    for hot gas. There is no fallback between the forms: a particle whose chosen form fails
-    raises, and ``eta = 0`` is the energy form wherever ``X >= 0``.
+    for hot gas. For ultra-relativistic gas ``X / e_tilde`` falls like ``gamma**-2`` even when it is
+    hot (``~ u / gamma**2`` for ``u << 1``, ``~ 0.1 / gamma**2`` for ``u >> 1``), so fast gas with
+    ``gamma >~ 10`` is recovered in the entropy form: exact for ideal flow, and heated by the
+    viscosity through ``K``. A state with ``X < 0`` (``e`` below the dust energy, which the energy
+    form cannot invert; the explicit update of ``e`` lags there) is also recovered in the entropy
+    form. ``eta = 0`` is the energy form wherever ``X >= 0``. There is no fallback between the
+    forms: a particle whose chosen form fails raises, and so does ``e < 1``.
 
     Parameters
     ----------
