@@ -390,9 +390,9 @@ def test_forward_map_rejects_superluminal_and_bad_primitives():
 def test_dual_recovery_picks_the_form_by_the_thermal_excess():
     """recover_dual (SPEC §6.4 dual-energy switch): the form is the explicit rule X >= eta e_tilde
     (energy) with X = e - sqrt(1 + S^2); energy-form particles equal recover_energy bit for bit,
-    entropy-form ones recover_entropy (U bit for bit, P to rounding). States at rest and hot, slow states take the energy form;
-    cold, fast states (u = 1e-8, gamma |v| in [10, 1e4]) the entropy form, with P to 1e-12 where
-    the energy form alone loses most digits."""
+    entropy-form ones recover_entropy (U bit for bit, P to rounding). States at rest and hot,
+    slow states take the energy form; cold, fast states (u = 1e-8, gamma |v| in [10, 1e4]) the
+    entropy form, with P to 1e-12 where the energy form alone loses most digits."""
     rng = np.random.default_rng(50)
     eos = SRIdealGas(5.0 / 3.0)
     v, n, u, _ = gamma_law_states(rng, eos, 3, U_max=1e3, log_u=(-8.0, 2.0))

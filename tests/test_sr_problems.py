@@ -116,7 +116,7 @@ def test_wall_shock_jump_within_2_percent(W0):
     """VALIDATION R3 through the problem, dual energy on (eta = 1e-3): density and specific
     internal energy next to the wall within 2 % of the jump conditions, sum nu S and sum nu e to
     rounding. Measured (n = 400, 1 thread, 15-35 s each): W0 = 2: -0.40 %, +0.64 % (2364 steps);
-    W0 = 10: -0.39 %, +0.61 % (1312); W0 = 30: -0.50 %, +0.73 % (1177); W0 = 100: -0.84 %,
+    W0 = 10: -0.39 %, +0.61 % (1312); W0 = 30: -0.56 %, +0.78 % (1177); W0 = 100: -0.84 %,
     +1.02 % (1166). Without the dual-energy switch W0 >= 50 stops with an unrecoverable cold
     inflow state. W0 = 200 and 300 run to the end but miss the jump by tens of per cent (the cold
     precursor is still recovered from a K that the explicit viscous heating overshoots), and

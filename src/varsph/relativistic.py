@@ -17,7 +17,9 @@ Per-particle variables, all per unit base quantity ``nu_a`` (baryon number for
 * ``K`` ``(N,)``: the Gamma-law entropy constant ``P = K n**Gamma``, fixed in ideal flow.
 
 Recovery solves for ``U = gamma |v|`` (entropy form) or for ``P`` (energy form) per particle in
-compiled kernels. Kernels return a per-particle status code; the Python wrappers raise
+compiled kernels; the dual-energy recovery :func:`recover_dual` picks one of the two per particle
+by the explicit thermal-excess rule (energy form where ``e - sqrt(1 + S**2) >= eta e_tilde``).
+Kernels return a per-particle status code; the Python wrappers raise
 :class:`~varsph.errors.StateError` (unphysical or non-finite state, no root in the physical
 bracket) or :class:`~varsph.errors.ConvergenceError` (iteration limit) naming the first bad
 particle and its conserved values. Nothing is floored.
