@@ -118,9 +118,9 @@ def test_wall_shock_jump_within_2_percent(W0):
     rounding. Measured (n = 400, 1 thread, 15-35 s each): W0 = 2: -0.40 %, +0.64 % (2364 steps);
     W0 = 10: -0.39 %, +0.61 % (1312); W0 = 30: -0.56 %, +0.78 % (1177); W0 = 100: -0.84 %,
     +1.02 % (1166). Without the dual-energy switch W0 >= 50 stops with an unrecoverable cold
-    inflow state. W0 = 200 and 300 run to the end but miss the jump by tens of per cent (the cold
-    precursor is still recovered from a K that the explicit viscous heating overshoots), and
-    W0 = 1000 does too: not covered yet."""
+    inflow state. Not covered yet: W0 = 150, 200, 300, 1000, 1e4 stop within the first 120 steps
+    with e < 1 in the precursor (the explicit update of e and the viscous heating of K overshoot
+    where a particle is decelerated from gamma = W0 within a step or two)."""
     sim = problems.get("sr_wall_shock").build(W0=W0)
     sim.run(sim.parameters["t_end"], snapshots=0, diagnostics_every=50)
     m = sr_shock_tube.measure_wall(sim)

@@ -676,10 +676,13 @@ def recover_dual(N: np.ndarray, S: np.ndarray, eos: SRIdealGas, *, e_tilde: np.n
         N, S, et, Kp, eos.gamma, float(eta), float(tol), int(max_iter), _threads(m))
     bad = np.flatnonzero(status)
     if bad.size:
-        chosen = "entropy form" if form[bad[0]] else "energy form"
-        _raise_first(status, N, S, {"e": 1.0 + et, "e_tilde": et, "K": Kp},
-                     f"dual-energy ({chosen}, chosen by e - sqrt(1 + S^2) "
-                     f"{'<' if form[bad[0]] else '>='} {eta:g} e_tilde)")
+        i = bad[0]
+        if not et[i] >= 0.0:
+            chosen = "e_tilde < 0, before the switch"
+        else:
+            chosen = (f"{'entropy' if form[i] else 'energy'} form, chosen by e - sqrt(1 + S^2) "
+                      f"{'<' if form[i] else '>='} {eta:g} e_tilde")
+        _raise_first(status, N, S, {"e": 1.0 + et, "e_tilde": et, "K": Kp}, f"dual-energy ({chosen})")
     u = P / ((eos.gamma - 1.0) * n)
     return SRPrimitives(v=v, gamma=lor, U=U, n=n, P=P, w=eos.enthalpy(u), u=u,
                         iterations=int(iters.max()) if m else 0, form=form)
