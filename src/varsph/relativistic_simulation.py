@@ -227,8 +227,9 @@ class RelativisticSimulation(Simulation):
         return dt
 
     def rate_limit(self, rates: SRRates, fraction: float = 0.25) -> float:
-        """Largest step that changes no particle's ``S`` by more than ``fraction (|S| + w)`` nor
-        its energy per base by more than ``fraction (|e - 1| + |S|)`` at the current rates.
+        """Largest step that changes no particle's ``S`` by more than ``fraction (|S| + w)``, its
+        energy per base by more than ``fraction (|e - 1| + |S|)`` nor (energy form) its specific
+        internal energy by more than ``fraction w`` (:meth:`_enthalpy_limit`) at the current rates.
 
         The CFL step alone lets the first kick of a cold, ultra-relativistic collision (a wall
         shock with ``W0 >= 100``) overshoot to an unphysical ``e < |S|``; this limit only binds
@@ -243,7 +244,32 @@ class RelativisticSimulation(Simulation):
             dthermal = getattr(rates, "dthermal_dt", None)
             if self.formulation.thermal == "energy" and dthermal is not None:
                 dt = min(dt, float(np.min(fraction * (np.abs(rates.e_tilde) + S) / np.abs(dthermal))))
+                dt = min(dt, self._enthalpy_limit(rates, fraction))
         return dt
+
+    def _enthalpy_limit(self, rates: SRRates, fraction: float) -> float:
+        """Largest step that changes no particle's specific internal energy ``u`` by more than
+        ``fraction w`` at the current rates: ``du = gamma (de - v . dS)`` per base where ``u`` is
+        recovered from ``e`` (the first law, SPEC §7), ``du = n**(Gamma - 1) dK / (Gamma - 1)``
+        where the dual-energy scheme recovers it from ``K`` (there ``e`` does not set ``u``, and
+        the conduction heats ``e`` alone).
+
+        At given ``e`` this bounds the relative change of ``w``, hence of ``gamma``. The ``S`` and
+        ``e`` limits allow ``|dS| ~ |S| / 4`` per step, which at ``gamma >> 1`` takes ``gamma`` to
+        ``O(1)``: a cold inflow with ``gamma = W0 >~ 150`` meeting the wall shock would be slowed
+        within a step or two, and the explicit updates of ``e`` and ``K`` overshoot to ``e < 1``.
+        With this limit it is heated and slowed over several steps (a few very short ones at the
+        first contact, where ``w = 1``). For gas at rest it is looser than the ``e`` limit.
+        """
+        q = rates.de_dt - np.sum(rates.v * rates.dS_dt, axis=1)
+        du = rates.lorentz * np.abs(q)
+        form = getattr(rates.primitives, "form", None)
+        if form is not None and rates.dentropy_dt is not None:
+            G = self.formulation.eos.gamma
+            du_K = rates.n ** (G - 1.0) * np.abs(rates.dentropy_dt) / (G - 1.0)
+            du = np.where(form == 1, du_K, du)
+        with np.errstate(divide="ignore"):
+            return float(np.min(fraction * rates.w / du))
 
     def step(self, dt: float | None = None) -> float:
         """Advance one step of ``dt`` (default :meth:`timestep`); the state is restored on failure."""
