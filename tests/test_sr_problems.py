@@ -111,16 +111,18 @@ def test_marti_muller_1():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("W0", [2.0, 10.0, 30.0, 100.0])
+@pytest.mark.parametrize("W0", [2.0, 10.0, 30.0, 100.0, 1000.0, 1e4])
 def test_wall_shock_jump_within_2_percent(W0):
     """VALIDATION R3 through the problem, dual energy on (eta = 1e-3): density and specific
     internal energy next to the wall within 2 % of the jump conditions, sum nu S and sum nu e to
-    rounding. Measured (n = 400, 1 thread, 15-35 s each): W0 = 2: -0.40 %, +0.64 % (2364 steps);
-    W0 = 10: -0.39 %, +0.61 % (1312); W0 = 30: -0.56 %, +0.78 % (1177); W0 = 100: -0.84 %,
-    +1.02 % (1166). Without the dual-energy switch W0 >= 50 stops with an unrecoverable cold
-    inflow state. Not covered yet: W0 = 150, 200, 300, 1000, 1e4 stop within the first 120 steps
-    with e < 1 in the precursor (the explicit update of e and the viscous heating of K overshoot
-    where a particle is decelerated from gamma = W0 within a step or two)."""
+    rounding. Measured (n = 400, 1 thread, 12-30 s each): W0 = 2: -0.40 %, +0.63 % (2364 steps);
+    W0 = 10: -0.39 %, +0.61 % (1314); W0 = 30: -0.56 %, +0.79 % (1182); W0 = 100: -0.76 %,
+    +0.97 % (1339); W0 = 1000: -1.37 %, +1.59 % (2156); W0 = 1e4: -1.34 %, +1.67 % (1923).
+    Without the dual-energy switch W0 >= 50 stops with an unrecoverable cold inflow state;
+    without the time-step bound on the change of u (``RelativisticSimulation._enthalpy_limit``)
+    W0 >= 150 stops within the first steps with e < 1 in the precursor. Not covered yet: W0 = 150
+    and 200 stop late (t = 0.21, 0.50) with e < 1 at the vacuum edge (x = 0 = 2, where the
+    streams separate), in a particle left in the entropy form with e below its dust energy."""
     sim = problems.get("sr_wall_shock").build(W0=W0)
     sim.run(sim.parameters["t_end"], snapshots=0, diagnostics_every=50)
     m = sr_shock_tube.measure_wall(sim)
