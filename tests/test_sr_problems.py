@@ -111,39 +111,18 @@ def test_marti_muller_1():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("W0", [2.0, 10.0, 30.0, 100.0, 1000.0, 1e4])
+@pytest.mark.parametrize("W0", [2.0, 10.0, 30.0, 100.0, 150.0, 1000.0, 1e4])
 def test_wall_shock_jump_within_2_percent(W0):
-    """VALIDATION R3 through the problem, dual energy on (eta = 1e-3): density and specific
-    internal energy next to the wall within 2 % of the jump conditions, sum nu S and sum nu e to
-    rounding. Measured (n = 400, 1 thread, 12-30 s each): W0 = 2: -0.40 %, +0.63 % (2364 steps);
-    W0 = 10: -0.39 %, +0.61 % (1314); W0 = 30: -0.56 %, +0.79 % (1182); W0 = 100: -0.76 %,
-    +0.97 % (1339); W0 = 1000: -1.37 %, +1.59 % (2156); W0 = 1e4: -1.34 %, +1.67 % (1923).
-    Without the dual-energy switch W0 >= 50 stops with an unrecoverable cold inflow state;
-    without the time-step bound on the change of u (``RelativisticSimulation._enthalpy_limit``)
-    W0 >= 150 stops within the first steps with e < 1 in the precursor. Known defect (this build
-    and the one before it): from W0 = 100 on the conductivity heats the cold inflow ahead of the
-    shock, a precursor that runs upstream faster than c and leaves the inflow at gamma ~ 10, 6, 5
-    (W0 = 100, 1000, 1e4) by t = 0.5; the wall state is still right (energy per particle is
-    conserved), see the test without conduction below. Not covered yet: W0 = 150 and 200 stop late
-    (t = 0.21, 0.50) with e < 1 where that precursor reaches the vacuum edge (x = 0 = 2)."""
+    """VALIDATION R3 through the problem (defaults: dual energy on, eta = 1e-3; no conduction):
+    density and specific internal energy next to the wall within 2 % of the jump conditions, the
+    inflow ahead of the shock (0.52 < x < 0.62 at t = 0.5) still at gamma = W0 within 1 %, and
+    sum nu S, sum nu e to rounding. Measured (n = 400, 1 thread, 13-30 s each): W0 = 2: -0.48 %,
+    +0.77 % (3262 steps); 10: -0.43 %, +0.68 % (1834); 30: -0.52 %, +0.78 % (1530); 100: -0.64 %,
+    +0.91 % (1419); 150: -0.68 %, +0.95 % (1404); 1000: -0.88 %, +1.16 % (1378); 1e4: -1.12 %,
+    +1.40 % (1387); gamma / W0 = 1.0000 upstream. Without the dual-energy switch W0 >= 50 stops
+    with an unrecoverable cold inflow state; without the time-step bound on the change of u
+    (``RelativisticSimulation._enthalpy_limit``) W0 >= 150 stops in the first steps with e < 1."""
     sim = problems.get("sr_wall_shock").build(W0=W0)
-    sim.run(sim.parameters["t_end"], snapshots=0, diagnostics_every=50)
-    m = sr_shock_tube.measure_wall(sim)
-    assert abs(m["density_error"]) < 0.02 and abs(m["internal_energy_error"]) < 0.02
-    assert sim.log.max_drift("momentum_drift") < 1e-13
-    assert sim.log.max_drift("energy_drift") < 1e-13
-    assert sim.state.entropy is not None and sim.rates().primitives.form.any()
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("W0", [150.0, 1000.0])
-def test_wall_shock_without_conduction_keeps_the_inflow(W0):
-    """The wall shock with alpha_u = 0: the jump within 2 % and the inflow ahead of the shock
-    (0.52 < x < 0.62 at t = 0.5) still at gamma = W0 within 1 %. Measured (n = 400, 1 thread,
-    13-14 s each): W0 = 150: -0.68 %, +0.95 % (1404 steps); W0 = 1000: -0.88 %, +1.16 % (1378);
-    gamma / W0 = 1.0000 upstream. With the conductivity on (the default) W0 = 150 stops at
-    t = 0.21 and the inflow of W0 >= 100 is slowed ahead of the shock (see the test above)."""
-    sim = problems.get("sr_wall_shock").build(W0=W0, alpha_u=0.0)
     sim.run(sim.parameters["t_end"], snapshots=0, diagnostics_every=50)
     m = sr_shock_tube.measure_wall(sim)
     assert abs(m["density_error"]) < 0.02 and abs(m["internal_energy_error"]) < 0.02
@@ -151,6 +130,25 @@ def test_wall_shock_without_conduction_keeps_the_inflow(W0):
     ahead = (x > 0.52) & (x < 0.62)
     assert ahead.sum() > 10
     assert np.allclose(sim.rates().lorentz[ahead], W0, rtol=0.01)
+    assert sim.log.max_drift("momentum_drift") < 1e-13
+    assert sim.log.max_drift("energy_drift") < 1e-13
+    assert sim.state.entropy is not None and sim.rates().primitives.form.any()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("W0", [2.0, 10.0, 100.0, 1000.0])
+def test_wall_shock_with_conduction(W0):
+    """With the conductivity on (alpha_u = 1) the wall state still meets the jump within 2 %.
+    Measured (n = 400, 1 thread): W0 = 2: -0.40 %, +0.63 % (2364 steps); 10: -0.39 %, +0.61 %
+    (1314); 100: -0.76 %, +0.97 % (1339); 1000: -1.37 %, +1.59 % (2156). Known defect, why it is
+    off by default: from W0 = 100 on the conduction heats the cold inflow ahead of the shock, a
+    precursor faster than c that leaves the inflow at gamma ~ 10 and 6 (W0 = 100, 1000) by t = 0.5
+    (energy per particle is conserved, so the wall state is right); W0 = 150 and 200 stop late
+    (t = 0.21, 0.50) with e < 1 where that precursor reaches the vacuum edge (x = 0 = 2)."""
+    sim = problems.get("sr_wall_shock").build(W0=W0, alpha_u=1.0)
+    sim.run(sim.parameters["t_end"], snapshots=0, diagnostics_every=50)
+    m = sr_shock_tube.measure_wall(sim)
+    assert abs(m["density_error"]) < 0.02 and abs(m["internal_energy_error"]) < 0.02
     assert sim.log.max_drift("momentum_drift") < 1e-13
     assert sim.log.max_drift("energy_drift") < 1e-13
 

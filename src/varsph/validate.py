@@ -376,7 +376,7 @@ def validate_sr_wall_shock(mode: str, out: Path) -> Section:
     from .problems.sr_shock_tube import measure_wall
 
     sec = Section("sr_wall_shock (cold gas, P/rho = 1e-6, hits a wall; jump conditions)")
-    W0s = [2.0, 10.0, 30.0, 100.0, 1000.0] if mode == "quick" else [2.0, 10.0, 30.0, 100.0, 1e3, 1e4]
+    W0s = [2.0, 10.0, 30.0, 100.0, 1000.0] if mode == "quick" else [2.0, 10.0, 30.0, 100.0, 150.0, 1e3, 1e4]
     rows = []
     for W0 in W0s:
         t0 = time.perf_counter()

@@ -214,6 +214,9 @@ WALL_PARAMETERS: dict[str, tuple[Any, str]] = {
     "rho0": (1.0, "rest-frame density of the inflow"),
     "P_over_rho": (1e-6, "pressure / density of the cold inflow"),
     **SR_COMMON,
+    "alpha_u": (0.0, "artificial conductivity parameter; 0 by default: the wall shock has no "
+                     "contact to smooth, and in a cold inflow with W0 >~ 100 the explicit "
+                     "conduction heats the gas ahead of the shock faster than light"),
     "switch": (False, "evolve alpha with the switch; false keeps alpha = alpha_max (the inflow is "
                       "supersonic everywhere, so the shock forms in the first step)"),
     "n": (400, "particles in the unit tube before the collision"),
