@@ -281,15 +281,12 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, props, par, kid, 
     unsigned: use it only as an index.
 
     Each slot's sum is computed by one thread and written once: no races and no per-thread
-    accumulators. (The compiled code differs between one thread and several, so results differ
-    between thread counts at rounding level.) A pair's contribution is computed from both sides;
-    a term antisymmetric in ``(s, t)`` conserves the summed quantity to rounding.
+    accumulators (results differ between thread counts at rounding level). A pair's contribution
+    is computed from both sides; a term antisymmetric in ``(s, t)`` conserves the summed quantity
+    to rounding.
     """
     n = off.size - 1
-    if nt == 1:  # outside a prange: a parallel loop's body optimises worse
-        _gather_slots(term, zero, 0, n, off, nbr, pos, length, inv_length, props, par, kid, d,
-                      out, active)
-        return
+    # (through the prange also for one thread: measured faster than the same loop outside it)
     chunk = (n + nt - 1) // nt
     for th in nb.prange(nt):
         _gather_slots(term, zero, th * chunk, min(n, (th + 1) * chunk), off, nbr, pos, length,

@@ -225,7 +225,6 @@ def _row_pairs(sp, sR2, start, ncell, reach, periodic, length, order, off, pi, p
     x = sp[0]
     y = sp[1]
     z = sp[2]
-    pad = pi.size - 1
     counts = np.zeros(ncells, dtype=np.int64)
     for c in nb.prange(ncells):
         s0 = start[c]
@@ -235,7 +234,8 @@ def _row_pairs(sp, sR2, start, ncell, reach, periodic, length, order, off, pi, p
         cx = c % nx
         cy = (c // nx) % ny
         cz = c // (nx * ny)
-        w = off[c] if fill else 0
+        w = off[c] + c if fill else 0  # (fill: each cell's region ends with its own spare entry)
+        pad = w + (off[c + 1] - off[c]) if fill else 0
         cnt = 0
         for oz in range(-reach[2], reach[2] + 1):
             tz, shz = _axis_image(cz + oz, nz, periodic[2], length[2])
@@ -292,7 +292,7 @@ def _row_pairs(sp, sR2, start, ncell, reach, periodic, length, order, off, pi, p
                             dz = zs - z[t]
                             inside = dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])
                             # branch-free: every candidate is written, the rejected ones to the
-                            # spare last entry
+                            # cell's spare entry (one per cell: no cache line shared by threads)
                             k = w + cnt if inside else pad
                             b = np.int32(order[t])
                             pi[k] = min(a, b)
@@ -300,6 +300,15 @@ def _row_pairs(sp, sR2, start, ncell, reach, periodic, length, order, off, pi, p
                             cnt += inside
         counts[c] = cnt
     return counts
+
+
+@nb.njit(cache=True)
+def _drop_spares(pi, pj, off):
+    """Move each cell's pairs from ``off[c] + c`` down to ``off[c]`` (in place, in order)."""
+    for c in range(1, off.size - 1):
+        for k in range(off[c], off[c + 1]):
+            pi[k] = pi[k + c]
+            pj[k] = pj[k + c]
 
 
 @nb.njit(cache=True)
@@ -395,10 +404,11 @@ def find_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray) -> tup
         counts = _row_pairs(sp, sR2, start, ncell3, reach, per3, length3, order, start, dummy,
                             dummy, False)
         off = _exclusive_cumsum(counts)
-        pi = np.empty(off[-1] + 1, dtype=np.int32)  # (+1: the spare entry of the fill)
-        pj = np.empty(off[-1] + 1, dtype=np.int32)
+        pi = np.empty(off[-1] + counts.size, dtype=np.int32)  # (+1 a cell: the fill's spares)
+        pj = np.empty(off[-1] + counts.size, dtype=np.int32)
         _row_pairs(sp, sR2, start, ncell3, reach, per3, length3, order, off, pi, pj, True)
-        return pi[:-1], pj[:-1]
+        _drop_spares(pi, pj, off)
+        return pi[:off[-1]], pj[:off[-1]]
     # The stencil below looks one cell each way: it needs cells at least R_max wide. (Growing
     # half-radius cells to respect the cell budget can leave them narrower: rebin.)
     if np.any(reach > 1):
@@ -570,18 +580,16 @@ def pairs_from_csr(off: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.nda
     return _csr_slot_pairs(off, nbr)
 
 
-@nb.njit(cache=True, fastmath={"nsz"})
-def _csr_compact(off, nbr, pos, length, inv_length, R):
-    n = off.size - 1
-    w = 0
-    start = 0
-    for s in range(n):
-        end = off[s + 1]
+@nb.njit(cache=True, parallel=True, fastmath={"nsz"})
+def _csr_keep(off, nbr, pos, length, inv_length, R, kept):
+    """Compact each slot's list inside its own range (in parallel); ``kept[s]`` its new length."""
+    for s in nb.prange(off.size - 1):
         xs = pos[s, 0]
         ys = pos[s, 1]
         zs = pos[s, 2]
         Rs = R[s]
-        for k in range(np.uint64(start), np.uint64(end)):
+        w = off[s]
+        for k in range(np.uint64(off[s]), np.uint64(off[s + 1])):
             t = nbr[k]
             # minimum image without branches (length 0 on open axes), as in the gather loops
             dx = xs - pos[t, 0]
@@ -593,9 +601,26 @@ def _csr_compact(off, nbr, pos, length, inv_length, R):
             Rm = max(Rs, R[t])
             nbr[w] = t  # branch-free: written always, kept if inside (w <= k: in place)
             w += dx * dx + dy * dy + dz * dz < Rm * Rm
-        start = end
-        off[s + 1] = w
+        kept[s] = w - off[s]
+
+
+@nb.njit(cache=True)
+def _csr_close_gaps(off, nbr, kept):
+    w = 0
+    for s in range(off.size - 1):
+        start = off[s]
+        for k in range(kept[s]):
+            nbr[w + k] = nbr[start + k]
+        off[s] = w
+        w += kept[s]
+    off[off.size - 1] = w
     return w
+
+
+def _csr_compact(off, nbr, pos, length, inv_length, R):
+    kept = np.empty(off.size - 1, dtype=np.int64)
+    _csr_keep(off, nbr, pos, length, inv_length, R, kept)
+    return _csr_close_gaps(off, nbr, kept)
 
 
 def compact_csr(off: np.ndarray, nbr: np.ndarray, pos: np.ndarray, length: np.ndarray,
