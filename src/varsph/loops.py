@@ -23,7 +23,6 @@ import numpy as np
 from numba import types
 
 from .domain import min_image
-from .kernels import NORM, kernel_all, w_dwq
 
 TERM_SIG = types.void(
     types.float64[::1],  # dx
@@ -118,114 +117,6 @@ def pair_reduce(term, pi, pj, pos, length, periodic, H, props, par, ipar, nout, 
     a step use :func:`gather_with` instead.
     """
     return pair_reduce_with(term, pi, pj, pos, length, periodic, H, props, par, ipar, nout, mode, nt)
-
-
-@nb.njit(cache=True, inline="always")
-def _sums2(pi, pj, p0, p1, pos, length, periodic, H, invH, cw, w0, w1, a0, a1, b0, b1, kid, d,
-           keep, mark):
-    """The loop of :func:`kernel_sums` over pairs ``p0 <= p < p1`` for exactly two weights."""
-    dx = np.zeros(3)
-    for p in range(p0, p1):
-        i = pi[p]
-        j = pj[p]
-        r = min_image(pos, i, j, length, periodic, dx)
-        if mark:
-            keep[p] = r < max(H[i], H[j])
-        qi = r * invH[i]
-        qj = r * invH[j]
-        if qi < 1.0:
-            w, dwq = w_dwq(qi, kid, d)
-            W = cw[i] * w
-            dW = -cw[i] * invH[i] * (d * w + qi * qi * dwq)
-            a0[i] += w0[j] * W
-            a1[i] += w1[j] * W
-            b0[i] += w0[j] * dW
-            b1[i] += w1[j] * dW
-        if qj < 1.0:
-            w, dwq = w_dwq(qj, kid, d)
-            W = cw[j] * w
-            dW = -cw[j] * invH[j] * (d * w + qj * qj * dwq)
-            a0[j] += w0[i] * W
-            a1[j] += w1[i] * W
-            b0[j] += w0[i] * dW
-            b1[j] += w1[i] * dW
-
-
-@nb.njit(cache=True, parallel=True)
-def kernel_sums(pi, pj, pos, length, periodic, H, weights, kid, d, nt, keep):
-    """Weighted kernel sums at each particle's own ``H``, self term included.
-
-    Returns ``S[a, k] = sum_b weights[b, k] W(r_ab, H_a)`` and
-    ``dS[a, k] = sum_b weights[b, k] dW/dH(r_ab, H_a)``, both ``(N, k)``.
-    Pairs beyond both support radii (candidates of a search with a margin) cost one distance.
-    ``keep`` is a ``uint8`` array: of the pairs' length to receive ``r < max(H_i, H_j)`` for each
-    pair (so that a caller can drop the others without recomputing distances), or empty.
-    """
-    mark = keep.size > 0
-    n = pos.shape[0]
-    nw = weights.shape[1]
-    m = pi.size
-    c = NORM[kid, d - 1]
-    invH = np.empty(n)
-    cw = np.empty(n)  # C_d / H**d
-    for i in nb.prange(n):
-        invH[i] = 1.0 / H[i]
-        cw[i] = c * invH[i] ** d
-    wT = np.ascontiguousarray(weights.T)  # (nw, N): one contiguous array per weight
-    S = np.zeros((nt, nw, n))
-    dS = np.zeros((nt, nw, n))
-    chunk = (m + nt - 1) // nt
-    if nw == 2 and nt == 1:  # outside a prange: a parallel loop's body optimises worse
-        _sums2(pi, pj, 0, m, pos, length, periodic, H, invH, cw, wT[0], wT[1], S[0, 0], S[0, 1],
-               dS[0, 0], dS[0, 1], kid, d, keep, mark)
-        nt_loop = 0
-    else:
-        nt_loop = nt
-    for t in nb.prange(nt_loop):
-        p0 = t * chunk
-        p1 = min(m, (t + 1) * chunk)
-        if nw == 2:  # the H solve and the grad-h sums: measured ~15% faster than the loop below
-            _sums2(pi, pj, p0, p1, pos, length, periodic, H, invH, cw, wT[0], wT[1], S[t, 0],
-                   S[t, 1], dS[t, 0], dS[t, 1], kid, d, keep, mark)
-            continue
-        dx = np.zeros(3)
-        St = S[t]
-        dSt = dS[t]
-        for p in range(p0, p1):
-            i = pi[p]
-            j = pj[p]
-            r = min_image(pos, i, j, length, periodic, dx)
-            if mark:
-                keep[p] = r < max(H[i], H[j])
-            qi = r * invH[i]
-            qj = r * invH[j]
-            if qi < 1.0:
-                w, dwq = w_dwq(qi, kid, d)
-                Wi = cw[i] * w
-                dWi = -cw[i] * invH[i] * (d * w + qi * qi * dwq)
-                for k in range(nw):
-                    St[k, i] += wT[k, j] * Wi
-                    dSt[k, i] += wT[k, j] * dWi
-            if qj < 1.0:
-                w, dwq = w_dwq(qj, kid, d)
-                Wj = cw[j] * w
-                dWj = -cw[j] * invH[j] * (d * w + qj * qj * dwq)
-                for k in range(nw):
-                    St[k, j] += wT[k, i] * Wj
-                    dSt[k, j] += wT[k, i] * dWj
-    outS = np.empty((n, nw))
-    outD = np.empty((n, nw))
-    for i in nb.prange(n):
-        W0, _, dW0 = kernel_all(0.0, H[i], kid, d)
-        for k in range(nw):
-            s = weights[i, k] * W0
-            ds = weights[i, k] * dW0
-            for t in range(nt):
-                s += S[t, k, i]
-                ds += dS[t, k, i]
-            outS[i, k] = s
-            outD[i, k] = ds
-    return outS, outD
 
 
 FAST = {"reassoc", "nsz", "arcp", "contract"}

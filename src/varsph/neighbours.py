@@ -320,6 +320,25 @@ def _exclusive_cumsum(counts):
     return off
 
 
+def _cells(domain: Domain, pos: np.ndarray, cs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bin ``(N, d)`` positions into cells at least ``cs`` wide (grown until there are at most
+    ``4 N + 27``; periodic axes split evenly, open axes span the particles): ``(ncell (3,),
+    width (d,), cell (N,))``."""
+    n = pos.shape[0]
+    per = domain.periodic
+    lower = np.where(per, domain.lower, pos.min(axis=0))
+    extent = np.where(per, domain.length, np.ptp(pos, axis=0))
+    while True:
+        ncell = np.maximum(1, np.floor(extent / cs).astype(np.int64) + np.where(per, 0, 1))
+        if np.prod(ncell.astype(np.float64)) <= 4.0 * n + 27.0:
+            break
+        cs *= 1.25
+    width = np.where(per, extent / ncell, cs)
+    ncell3 = np.ones(3, dtype=np.int64)
+    ncell3[:pos.shape[1]] = ncell
+    return ncell3, width, _bin(pos, lower, width, ncell3)
+
+
 def find_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """All pairs ``i < j`` with ``|r_i - r_j| < max(R_i, R_j)`` (minimum image on periodic axes).
 
@@ -362,14 +381,6 @@ def find_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray) -> tup
                 f"particle {i}: interaction radius {rmax:.6g} exceeds half the periodic box "
                 f"length {domain.length[k]:.6g} along axis {k}; use more particles or a larger box"
             )
-    lower = np.empty(d)
-    extent = np.empty(d)
-    for k in range(d):
-        if per[k]:
-            lower[k], extent[k] = domain.lower[k], domain.length[k]
-        else:
-            lower[k] = pos[:, k].min()
-            extent[k] = pos[:, k].max() - lower[k]
     # Cells of half the largest radius (neighbours within 2 cells) when every periodic axis
     # then has at least 5 cells; else cells of the largest radius (within 1 cell).
     half = all(np.floor(domain.length[k] / (0.5 * rmax)) >= 5 for k in np.flatnonzero(per))
@@ -381,16 +392,7 @@ def find_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray) -> tup
     dummy = np.empty(0, np.int32)
 
     def binning(cs: float):
-        while True:
-            ncell = np.maximum(1, np.floor(extent / cs).astype(np.int64))
-            ncell = np.where(per, ncell, np.floor(extent / cs).astype(np.int64) + 1)
-            if np.prod(ncell.astype(np.float64)) <= 4.0 * n + 27.0:
-                break
-            cs *= 1.25
-        width = np.where(per, extent / ncell, cs)
-        ncell3 = np.ones(3, dtype=np.int64)
-        ncell3[:d] = ncell
-        cell = _bin(pos, lower, width, ncell3)
+        ncell3, width, cell = _cells(domain, pos, cs)
         start, order = _sort_cells(cell, int(np.prod(ncell3)))
         reach = np.zeros(3, dtype=np.int64)
         reach[:d] = np.ceil(rmax / width).astype(np.int64)
@@ -430,24 +432,12 @@ def spatial_order(domain: Domain, positions: np.ndarray, cell_size: float) -> np
     the original order kept inside a cell. Arrays gathered with it are spatially local, which
     makes the pair loops' memory accesses cache-friendly."""
     pos = np.ascontiguousarray(positions, dtype=np.float64)
-    n, d = pos.shape
-    if n == 0:
+    if pos.shape[0] == 0:
         return np.empty(0, np.int64)
-    per = domain.periodic
-    lower = np.where(per, domain.lower, pos.min(axis=0))
-    extent = np.where(per, domain.length, np.ptp(pos, axis=0))
     cs = float(cell_size)
     if not (np.isfinite(cs) and cs > 0):
         raise StateError(f"cell size must be positive and finite, got {cell_size!r}")
-    while True:
-        ncell = np.maximum(1, np.floor(extent / cs).astype(np.int64) + np.where(per, 0, 1))
-        if np.prod(ncell.astype(np.float64)) <= 4.0 * n + 27.0:
-            break
-        cs *= 1.25
-    width = np.where(per, extent / ncell, cs)
-    ncell3 = np.ones(3, dtype=np.int64)
-    ncell3[:d] = ncell
-    cell = _bin(pos, lower, width, ncell3)
+    ncell3, _, cell = _cells(domain, pos, cs)
     return _sort_cells(cell, int(np.prod(ncell3)))[1]
 
 

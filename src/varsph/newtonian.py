@@ -351,11 +351,9 @@ class NewtonianFormulation:
         x, z = self.weights(masses, thermal, None)
         y = smoothing.y
         if self.reference.name == "entropy":  # x depends on A: recompute y at the same H
-            from .smoothing import grad_h_terms
+            from .smoothing import resum
 
-            o = smoothing.order
-            y = grad_h_terms(domain, positions[o], x[o], z[o], smoothing.H[o], self.kernel.id,
-                             smoothing.si, smoothing.sj, fixed=True, order=o).y
+            y = resum(smoothing, x, z, self.kernel.id, self.dimension, fixed=True).y
         return self.thermodynamics(masses, x, y, thermal)[2]
 
     def internal_energy_total(self, domain: Domain, positions: np.ndarray, masses: np.ndarray,

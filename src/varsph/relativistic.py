@@ -39,7 +39,7 @@ from .errors import ConfigError, ConvergenceError, StateError, unknown_name
 from .kernels import Kernel, kernel_F
 from .loops import MAX, SUM, TERM_SIG, pair_reduce
 from .reference import SRReference, get_sr_reference
-from .smoothing import Smoothing, check_settings, fixed_smoothing, grad_h_terms, solve_smoothing_length
+from .smoothing import Smoothing, check_settings, fixed_smoothing, resum, solve_smoothing_length
 from .threads import SERIAL_BELOW, n_threads, threads_for
 
 SREos = SRIdealGas | ConformalGas
@@ -1156,8 +1156,7 @@ class RelativisticFormulation:
         if smoothing is not None:
             return x, z, smoothing
         if sm0 is not None:  # same H (it depends on z only); recompute y, psi with the new x
-            return x, z, grad_h_terms(domain, pos, x, z, sm0.H, self.kernel.id, sm0.pi, sm0.pj,
-                                      fixed=self.fixed_h)
+            return x, z, resum(sm0, x, z, self.kernel.id, self.dimension, fixed=self.fixed_h)
         return x, z, self.smooth(domain, pos, x, z, H)
 
     # ---------------------------------------------------------------- evaluation

@@ -573,12 +573,12 @@ def initial_entropy(domain: Domain, form: NewtonianFormulation, pos: np.ndarray,
     # Pressure-entropy: x = m A^(1/gamma) with A = (gamma-1) u / rho^(gamma-1) and rho = m y(x) / x,
     # i.e. the fixed point x = (gamma-1) m u y(x)^(1-gamma). H does not depend on x (z = 1).
     # Iterate in log x with relaxation 1/gamma, which removes the slowest (uniform) error mode.
-    from .smoothing import grad_h_terms
+    from .smoothing import resum
 
     g = eos.gamma
     x = m * A ** (1.0 / g)
     for _ in range(max_iter):
-        y = grad_h_terms(domain, pos, x, z, sm.H, form.kernel.id, sm.pi, sm.pj).y
+        y = resum(sm, x, z, form.kernel.id, domain.dimension).y
         x_map = (g - 1.0) * m * u * y ** (1.0 - g)
         x_new = x * (x_map / x) ** (1.0 / g)
         done = np.max(np.abs(x_new / x - 1.0)) < tol

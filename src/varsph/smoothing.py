@@ -22,7 +22,7 @@ import numpy as np
 from .domain import Domain
 from .errors import ConvergenceError, StateError
 from .kernels import NORM, w_qdw
-from .loops import FAST, gather_with, kernel_sums
+from .loops import FAST, gather_with
 from .neighbours import NeighbourLists, spatial_order
 from .threads import n_threads
 
@@ -194,10 +194,6 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     return out
 
 
-def _length_and_flags(domain: Domain) -> tuple[np.ndarray, np.ndarray]:
-    return np.where(domain.periodic, domain.length, 1.0), domain.periodic_int
-
-
 def _max_radius(domain: Domain) -> float:
     """The largest radius allowed by the periodic box (half the shortest periodic length)."""
     if domain.periodic.any():
@@ -351,24 +347,17 @@ def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None):
     return sm
 
 
-def grad_h_terms(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.ndarray,
-                 H: np.ndarray, kernel_id: int, pi: np.ndarray, pj: np.ndarray,
-                 iterations: int = 0, fixed: bool = False, order: np.ndarray | None = None) -> Smoothing:
-    """Sums ``y``, ``n_tilde`` and the factors ``Omega``, ``psi`` at the given ``H`` (SPEC §3.2).
-
-    With ``fixed=True`` (H not tied to the particles) ``Omega = 1`` and ``psi = 0`` (SPEC §3.1).
-    ``pi``, ``pj`` are particle indices, or with ``order`` slots of that sorted frame (then the
-    arrays passed are in the sorted frame too; the result's arrays are in particle order).
-    """
-    d = domain.dimension
-    length, flags = _length_and_flags(domain)
-    w = np.ascontiguousarray(np.stack([z, x], axis=1), dtype=np.float64)
-    S, dS = kernel_sums(pi, pj, np.ascontiguousarray(positions, dtype=np.float64), length, flags,
-                        np.ascontiguousarray(H, dtype=np.float64), w, kernel_id, d, n_threads(),
-                        np.empty(0, np.uint8))
-    if order is None:  # pairs of particle indices: the sorted frame is the particle order
-        order = np.arange(H.size, dtype=np.int64)
-    return _from_sums(H, S, dS, d, pi, pj, iterations, fixed, order)
+def resum(sm: Smoothing, x: np.ndarray, z: np.ndarray, kernel_id: int, d: int,
+          fixed: bool = False) -> Smoothing:
+    """Sums ``y``, ``n_tilde`` and the factors ``Omega``, ``psi`` for new weights ``x``, ``z``
+    (``(N,)``, particle order) at the positions and ``H`` of ``sm``, over its neighbour lists
+    (SPEC §3.2). With ``fixed=True`` (H not tied to the particles) ``Omega = 1``, ``psi = 0``."""
+    lists = sm.neighbour_lists()
+    o = sm.order
+    H = np.ascontiguousarray(sm.H[o])
+    S = list_sums(lists, H, np.ascontiguousarray(np.asarray(z, dtype=np.float64)[o]),
+                  np.ascontiguousarray(np.asarray(x, dtype=np.float64)[o]), kernel_id, d)
+    return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, 0, fixed, o, lists)
 
 
 def fixed_smoothing(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.ndarray,
