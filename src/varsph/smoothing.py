@@ -21,7 +21,7 @@ import numpy as np
 
 from .domain import Domain
 from .errors import ConvergenceError, StateError
-from .kernels import NORM, w_qdw
+from .kernels import NORM, kernel_all, w_qdw
 from .loops import FAST, gather_with
 from .neighbours import NeighbourLists, spatial_order
 from .threads import n_threads
@@ -181,8 +181,6 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
         lists.off, lists.nbr, lists.pos, lists.length, lists.inv_length, props, out, act,
         n_threads())
     sel = slice(None) if active is None else active
-    from .kernels import kernel_all
-
     W0, _, dW0 = kernel_all(0.0, 1.0, int(kernel_id), int(d))  # the self term at H = 1
     cw = NORM[kernel_id, d - 1] * ih[sel] ** d
     res = out[sel]
