@@ -127,3 +127,45 @@ def test_neighbour_lists_hold_each_pair_both_ways(case, shrink):
     si, sj = lists.pairs()
     assert set(zip(si.tolist(), sj.tolist(), strict=True)) == brute_force_pairs(domain, x, R * shrink)
     assert lists.n_pairs == si.size
+
+
+@pytest.mark.parametrize("d", [1, 2, 3])
+@pytest.mark.parametrize("periodic", [True, False, "mixed"])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_neighbour_lists_in_cell_order(d, periodic, threads):
+    """Positions already in the binning's cell order take the branch-free fill (each slot's
+    rejected candidates overwritten by later writes of the same thread); with isolated
+    particles (empty lists, also at the end of a thread's range) and clumps, on 1 and 2
+    threads, the lists are exactly the brute-force pairs both ways, in the same order for any
+    thread count."""
+    import numba
+
+    from varsph.neighbours import spatial_order
+
+    rng = np.random.default_rng(7 * d + threads)
+    per = [k % 2 == 0 for k in range(d)] if periodic == "mixed" else periodic
+    box = np.array([1.0, 0.8, 1.2][:d])
+    n = {1: 300, 2: 1500, 3: 3000}[d]
+    clump = rng.random(n) < 0.5
+    x = np.where(clump[:, None], 0.5 * box + 0.05 * box * rng.normal(size=(n, d)),
+                 rng.random((n, d)) * box)
+    x = np.minimum(np.mod(x, box), np.nextafter(box, 0))
+    spacing = (box.prod() / n) ** (1 / d)
+    R = rng.uniform(0.3, 1.0, n) * np.where(clump, 2.0, 0.3) * spacing
+    dom = Domain(d, box=box, periodic=per)
+    x = np.ascontiguousarray(x[spatial_order(dom, x, float(R.max()))])
+    old = numba.get_num_threads()
+    try:
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        lists = NeighbourLists.build(dom, x, R)
+        numba.set_num_threads(1)
+        serial = NeighbourLists.build(dom, x, R)
+    finally:
+        numba.set_num_threads(old)
+    sizes = np.diff(lists.off)
+    assert (sizes == 0).sum() > 10  # isolated particles are part of the case
+    entries = [(s, int(t)) for s in range(n) for t in lists.nbr[lists.off[s]:lists.off[s + 1]]]
+    assert len(set(entries)) == len(entries) == lists.nbr.size
+    ref = brute_force_pairs(dom, x, R)
+    assert set(entries) == ref | {(j, i) for i, j in ref}
+    assert np.array_equal(serial.off, lists.off) and np.array_equal(serial.nbr, lists.nbr)

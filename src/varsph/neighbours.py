@@ -18,6 +18,7 @@ import numpy as np
 
 from .domain import Domain, min_image
 from .errors import StateError
+from .threads import n_threads
 
 
 @nb.njit(cache=True)
@@ -209,106 +210,159 @@ def _axis_image(t, n, periodic, L):
     return t, 0.0
 
 
-@nb.njit(cache=True, parallel=True)
-def _row_pairs(sp, sR2, start, ncell, reach, periodic, length, order, off, pi, pj, fill):
-    """Count (``fill=False``) or write the pairs found from each cell, in cell order.
+@nb.njit(cache=True, inline="always")
+def _segments(c, start, ncell, periodic, length, seg):
+    """The slot ranges holding the cells adjacent to cell ``c`` (itself included), with their
+    image shifts: ``seg[k] = (lo, hi, shift_x, shift_y, shift_z)``; returns their number.
 
-    Cells are at least ``R_max / reach[k]`` wide, so the neighbours of a cell lie within
-    ``reach[k]`` cells along each axis; the cells of one row (consecutive along axis 0) hold
-    consecutive slots, so each (axis-1, axis-2) offset is one contiguous slot range (two where
-    it crosses a periodic boundary, each with its image shift). A slot ``s`` pairs with the
-    later slots ``t > s`` in these ranges: every pair once. Needs ``ncell[k] >= 2 reach[k] + 1``
-    on periodic axes (no cell is its own image). The test is ``r**2 < max(R_s, R_t)**2``.
+    Cells are at least the largest radius wide, so the adjacent cells are those within one
+    along each axis; the cells of one row (consecutive along axis 0) hold consecutive slots, so
+    each (axis-1, axis-2) offset is one contiguous range (two where it crosses a periodic
+    boundary). Needs at least 3 cells on a periodic axis of the dimension (no cell is its own
+    image); axes beyond the dimension have one cell.
+    """
+    nx, ny, nz = ncell[0], ncell[1], ncell[2]
+    cx = c % nx
+    cy = (c // nx) % ny
+    cz = c // (nx * ny)
+    m = 0
+    for oz in range(-1 if nz > 1 else 0, 2 if nz > 1 else 1):
+        tz, shz = _axis_image(cz + oz, nz, periodic[2], length[2])
+        if tz < 0:
+            continue
+        for oy in range(-1 if ny > 1 else 0, 2 if ny > 1 else 1):
+            ty, shy = _axis_image(cy + oy, ny, periodic[1], length[1])
+            if ty < 0:
+                continue
+            row = nx * (ty + ny * tz)
+            for piece in range(3):
+                # piece 0: the cells inside [0, nx); 1: wrapped below 0; 2: wrapped above nx
+                x0 = cx - 1 if nx > 1 else cx
+                x1 = cx + 1 if nx > 1 else cx
+                shx = 0.0
+                if piece == 0:
+                    x0 = max(x0, 0)
+                    x1 = min(x1, nx - 1)
+                elif piece == 1:
+                    if x0 >= 0 or not periodic[0]:
+                        continue
+                    x0 += nx
+                    x1 = nx - 1
+                    shx = -length[0]
+                else:
+                    if x1 < nx or not periodic[0]:
+                        continue
+                    x0 = 0
+                    x1 -= nx
+                    shx = length[0]
+                lo = start[row + x0]
+                hi = start[row + x1 + 1]
+                if hi > lo:
+                    seg[m, 0] = lo
+                    seg[m, 1] = hi
+                    seg[m, 2] = shx
+                    seg[m, 3] = shy
+                    seg[m, 4] = shz
+                    m += 1
+    return m
+
+
+@nb.njit(cache=True, parallel=True, fastmath={"nsz"})
+def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, nt):
+    """Count (``fill=False``: ``off[s + 1]`` = the number of neighbours of slot ``s``) or write
+    (``fill=True``) every slot's neighbours ``t != s`` with ``r**2 < max(R_s, R_t)**2``.
+
+    Slots are the cell order of ``sp``/``sR2``; the lists are those of the particles
+    ``order[s]``, written at ``nbr[off[order[s]]:...]`` as ``order[t]`` (uint32). Threads take
+    contiguous ranges of cells. When ``order`` is the identity the fill is branch-free: the
+    tests of a row range go to a small buffer (a loop that vectorises), then every candidate is
+    written at the slot's next free entry, which advances only for a neighbour, so a rejected
+    candidate is overwritten by the next write; past a list's end it lands on a later slot's
+    first entry, written later by the same thread (``nbr`` has one spare entry at the end).
+    The slots from the last non-empty list of a thread's range on, and every slot when
+    ``order`` is not the identity, write only their neighbours.
     """
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
     ncells = nx * ny * nz
     x = sp[0]
     y = sp[1]
     z = sp[2]
-    counts = np.zeros(ncells, dtype=np.int64)
-    for c in nb.prange(ncells):
-        s0 = start[c]
-        s1 = start[c + 1]
-        if s0 == s1:
-            continue
-        cx = c % nx
-        cy = (c // nx) % ny
-        cz = c // (nx * ny)
-        w = off[c] + c if fill else 0  # (fill: each cell's region ends with its own spare entry)
-        pad = w + (off[c + 1] - off[c]) if fill else 0
-        cnt = 0
-        for oz in range(-reach[2], reach[2] + 1):
-            tz, shz = _axis_image(cz + oz, nz, periodic[2], length[2])
-            if tz < 0:
+    n = x.size
+    ident = True
+    for s in range(n):
+        if order[s] != s:
+            ident = False
+            break
+    maxrow = 0
+    for c in range(ncells):
+        maxrow = max(maxrow, start[c + 1] - start[c])
+    maxrow *= 3
+    chunk = (ncells + nt - 1) // nt
+    for th in nb.prange(nt):
+        c0 = min(th * chunk, ncells)
+        c1 = min((th + 1) * chunk, ncells)
+        seg = np.empty((27 * 3, 5))
+        buf = np.empty(maxrow, dtype=np.uint8)
+        # the slots from the range's last non-empty list on write only their neighbours: their
+        # spill would reach the next range (identity order: slot s's list is particle s's)
+        last = start[c0]
+        for s in range(start[c1] - 1, start[c0] - 1, -1):
+            if off[s + 1] > off[s]:
+                last = s
+                break
+        for c in range(c0, c1):
+            s0 = start[c]
+            s1 = start[c + 1]
+            if s0 == s1:
                 continue
-            for oy in range(-reach[1], reach[1] + 1):
-                ty, shy = _axis_image(cy + oy, ny, periodic[1], length[1])
-                if ty < 0:
-                    continue
-                row = nx * (ty + ny * tz)
-                for piece in range(3):
-                    # piece 0: the cells inside [0, nx); 1: wrapped below 0; 2: wrapped above nx
-                    x0 = cx - reach[0]
-                    x1 = cx + reach[0]
-                    shx = 0.0
-                    if piece == 0:
-                        x0 = max(x0, 0)
-                        x1 = min(x1, nx - 1)
-                    elif piece == 1:
-                        if x0 >= 0 or not periodic[0]:
-                            continue
-                        x0 += nx
-                        x1 = nx - 1
-                        shx = -length[0]
-                    else:
-                        if x1 < nx or not periodic[0]:
-                            continue
-                        x0 = 0
-                        x1 -= nx
-                        shx = length[0]
-                    lo = start[row + x0]
-                    hi = start[row + x1 + 1]
-                    if hi <= s0 + 1:
-                        continue
-                    for s in range(s0, s1):
-                        xs = x[s] - shx
-                        ys = y[s] - shy
-                        zs = z[s] - shz
-                        Rs2 = sR2[s]
+            m = _segments(c, start, ncell, periodic, length, seg)
+            for s in range(s0, s1):
+                a = order[s]
+                Rs2 = sR2[s]
+                us = np.uint64(s)
+                if not fill:
+                    cnt = 0
+                    for g in range(m):
+                        xs = x[s] - seg[g, 2]
+                        ys = y[s] - seg[g, 3]
+                        zs = z[s] - seg[g, 4]
                         # unsigned slots: no negative-index wrap, so the loops vectorise
-                        t0 = np.uint64(max(lo, s + 1))
-                        t1 = np.uint64(hi)
-                        if not fill:
-                            for t in range(t0, t1):
-                                dx = xs - x[t]
-                                dy = ys - y[t]
-                                dz = zs - z[t]
-                                cnt += dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])
-                            continue
-                        a = np.int32(order[s])
-                        for t in range(t0, t1):
+                        for t in range(np.uint64(seg[g, 0]), np.uint64(seg[g, 1])):
                             dx = xs - x[t]
                             dy = ys - y[t]
                             dz = zs - z[t]
-                            inside = dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])
-                            # branch-free: every candidate is written, the rejected ones to the
-                            # cell's spare entry (one per cell: no cache line shared by threads)
-                            k = w + cnt if inside else pad
-                            b = np.int32(order[t])
-                            pi[k] = min(a, b)
-                            pj[k] = max(a, b)
-                            cnt += inside
-        counts[c] = cnt
-    return counts
-
-
-@nb.njit(cache=True)
-def _drop_spares(pi, pj, off):
-    """Move each cell's pairs from ``off[c] + c`` down to ``off[c]`` (in place, in order)."""
-    for c in range(1, off.size - 1):
-        for k in range(off[c], off[c + 1]):
-            pi[k] = pi[k + c]
-            pj[k] = pj[k + c]
+                            cnt += (dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us)
+                    off[a + 1] = cnt
+                    continue
+                w = off[a]
+                if s >= last or not ident:
+                    for g in range(m):
+                        xs = x[s] - seg[g, 2]
+                        ys = y[s] - seg[g, 3]
+                        zs = z[s] - seg[g, 4]
+                        for t in range(np.uint64(seg[g, 0]), np.uint64(seg[g, 1])):
+                            dx = xs - x[t]
+                            dy = ys - y[t]
+                            dz = zs - z[t]
+                            if (dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us):
+                                nbr[w] = order[t]
+                                w += 1
+                    continue
+                for g in range(m):
+                    xs = x[s] - seg[g, 2]
+                    ys = y[s] - seg[g, 3]
+                    zs = z[s] - seg[g, 4]
+                    lo = np.uint64(seg[g, 0])
+                    ln = np.uint64(seg[g, 1]) - lo
+                    for j in range(ln):
+                        t = lo + j
+                        dx = xs - x[t]
+                        dy = ys - y[t]
+                        dz = zs - z[t]
+                        buf[j] = (dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us)
+                    for j in range(ln):
+                        nbr[w] = lo + j
+                        w += buf[j]
 
 
 @nb.njit(cache=True)
@@ -339,6 +393,38 @@ def _cells(domain: Domain, pos: np.ndarray, cs: float) -> tuple[np.ndarray, np.n
     return ncell3, width, _bin(pos, lower, width, ncell3)
 
 
+def _checked(domain: Domain, positions: np.ndarray, radius: np.ndarray):
+    """Validated contiguous ``(N, d)`` positions and ``(N,)`` radii, with the periodic flags
+    and lengths padded to 3 axes (``(3,)`` int64, ``(3,)`` float, 1 on open axes)."""
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    R = np.ascontiguousarray(radius, dtype=np.float64)
+    n, d = pos.shape
+    if d != domain.dimension:
+        raise StateError(f"positions have {d} columns, the domain has dimension {domain.dimension}")
+    if n >= 2**31 - 1:
+        raise StateError(f"{n} particles: the pair list holds 32-bit indices (at most 2**31 - 2)")
+    if R.shape != (n,):
+        raise StateError(f"radius has shape {R.shape}, expected ({n},)")
+    per = domain.periodic
+    per3 = np.zeros(3, dtype=np.int64)
+    per3[:d] = per
+    length3 = np.ones(3)
+    length3[:d] = np.where(per, domain.length, 1.0)
+    if n == 0:
+        return pos, R, per3, length3
+    rmax = float(R.max())
+    if not np.isfinite(rmax) or rmax <= 0.0:
+        raise StateError(f"interaction radii must be positive and finite, max is {rmax!r}")
+    for k in np.flatnonzero(per):
+        if rmax > 0.5 * domain.length[k] * (1.0 + 1e-12):
+            i = int(np.argmax(R))
+            raise StateError(
+                f"particle {i}: interaction radius {rmax:.6g} exceeds half the periodic box "
+                f"length {domain.length[k]:.6g} along axis {k}; use more particles or a larger box"
+            )
+    return pos, R, per3, length3
+
+
 def find_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """All pairs ``i < j`` with ``|r_i - r_j| < max(R_i, R_j)`` (minimum image on periodic axes).
 
@@ -356,74 +442,54 @@ def find_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray) -> tup
     Returns
     -------
     (pi, pj):
-        int32 arrays of equal length with ``pi < pj``, each pair once. The pairs come in
-        *cell order* (grouped by the cell of one member, cells in lexicographic order), not
-        sorted by ``pi``: consecutive pairs are spatially close, which keeps the pair loops'
-        memory accesses local whatever the order of the particles in the arrays.
+        int32 arrays of equal length with ``pi < pj``, each pair once, sorted by ``pi`` (the
+        pairs of :func:`neighbour_lists`).
     """
-    pos = np.ascontiguousarray(positions, dtype=np.float64)
-    R = np.ascontiguousarray(radius, dtype=np.float64)
+    return pairs_from_csr(*neighbour_lists(domain, positions, radius))
+
+
+def neighbour_lists(domain: Domain, positions: np.ndarray,
+                    radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every particle's neighbours: the ``t != s`` with ``|r_s - r_t| < max(R_s, R_t)``
+    (minimum image on periodic axes), as ``(off, nbr)``: ``nbr[off[s]:off[s + 1]]`` are those
+    of particle ``s`` (``off`` int64 ``(N + 1,)``, ``nbr`` uint32; each pair in both lists).
+
+    Arguments as for :func:`find_pairs`. Particles are binned into cells at least ``max(R)``
+    wide and each particle scans the cells adjacent to its own, in parallel over cells: one
+    pass counts, one writes the lists. Time and memory are O(N) for a bounded neighbour number,
+    and no pair list is made. Positions already in the order of this binning
+    (:func:`spatial_order` with ``cell_size = max(R)``) are written fastest (each list in
+    cell order); in a periodic box with fewer than 3 cells along an axis the pairs are found
+    with an explicit cell stencil instead.
+    """
+    pos, R, per3, length3 = _checked(domain, positions, radius)
     n, d = pos.shape
-    if d != domain.dimension:
-        raise StateError(f"positions have {d} columns, the domain has dimension {domain.dimension}")
-    if n >= 2**31 - 1:
-        raise StateError(f"{n} particles: the pair list holds 32-bit indices (at most 2**31 - 2)")
     if n == 0:
-        return np.empty(0, np.int32), np.empty(0, np.int32)
+        return np.zeros(1, dtype=np.int64), np.empty(0, dtype=np.uint32)
     rmax = float(R.max())
-    if not np.isfinite(rmax) or rmax <= 0.0:
-        raise StateError(f"interaction radii must be positive and finite, max is {rmax!r}")
-    per = domain.periodic
-    for k in np.flatnonzero(per):
-        if rmax > 0.5 * domain.length[k] * (1.0 + 1e-12):
-            i = int(np.argmax(R))
-            raise StateError(
-                f"particle {i}: interaction radius {rmax:.6g} exceeds half the periodic box "
-                f"length {domain.length[k]:.6g} along axis {k}; use more particles or a larger box"
-            )
-    # Cells of half the largest radius (neighbours within 2 cells) when every periodic axis
-    # then has at least 5 cells; else cells of the largest radius (within 1 cell).
-    half = all(np.floor(domain.length[k] / (0.5 * rmax)) >= 5 for k in np.flatnonzero(per))
-    length = np.where(per, domain.length, 1.0)
-    length3 = np.ones(3)
-    length3[:d] = length
-    per3 = np.zeros(3, dtype=np.int64)
-    per3[:d] = per
-    dummy = np.empty(0, np.int32)
-
-    def binning(cs: float):
-        ncell3, width, cell = _cells(domain, pos, cs)
-        start, order = _sort_cells(cell, int(np.prod(ncell3)))
-        reach = np.zeros(3, dtype=np.int64)
-        reach[:d] = np.ceil(rmax / width).astype(np.int64)
-        return ncell3, start, order, reach
-
-    # Cells of half the largest radius (neighbours within 2 cells) when every periodic axis
-    # then has at least 5 cells; else cells of the largest radius (within 1 cell).
-    ncell3, start, order, reach = binning(0.5 * rmax if half else rmax)
-    if np.all((reach <= 2) & ((per3 == 0) | (ncell3 >= 2 * reach + 1))):
-        sp, sR2 = _gather(pos, R, order)
-        counts = _row_pairs(sp, sR2, start, ncell3, reach, per3, length3, order, start, dummy,
-                            dummy, False)
-        off = _exclusive_cumsum(counts)
-        pi = np.empty(off[-1] + counts.size, dtype=np.int32)  # (+1 a cell: the fill's spares)
-        pj = np.empty(off[-1] + counts.size, dtype=np.int32)
-        _row_pairs(sp, sR2, start, ncell3, reach, per3, length3, order, off, pi, pj, True)
-        _drop_spares(pi, pj, off)
-        return pi[:off[-1]], pj[:off[-1]]
-    # The stencil below looks one cell each way: it needs cells at least R_max wide. (Growing
-    # half-radius cells to respect the cell budget can leave them narrower: rebin.)
-    if np.any(reach > 1):
-        ncell3, start, order, reach = binning(rmax)
+    ncell3, _, cell = _cells(domain, pos, rmax)
+    start, order = _sort_cells(cell, int(np.prod(ncell3)))
     sp, sR2 = _gather(pos, R, order)
-    # small periodic boxes (fewer than 3 cells along an axis): explicit stencil, minimum image
-    nbr, shift, mi = _stencil(ncell3, per3, length3, d)
-    counts = _cell_pairs(sp, sR2, start, nbr, shift, mi, length3, order, start, dummy, dummy, False)
-    off = _exclusive_cumsum(counts)
-    pi = np.empty(off[-1], dtype=np.int32)
-    pj = np.empty(off[-1], dtype=np.int32)
-    _cell_pairs(sp, sR2, start, nbr, shift, mi, length3, order, off, pi, pj, True)
-    return pi, pj
+    nt = n_threads()
+    if np.all((per3 == 0) | (ncell3 >= 3)):
+        off = np.zeros(n + 1, dtype=np.int64)
+        _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, np.empty(0, np.uint32),
+                    False, nt)
+        np.cumsum(off, out=off)
+        nbr = np.empty(off[-1] + 1, dtype=np.uint32)  # (+1: the fill's spare entry)
+        _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, True, nt)
+        return off, nbr[:-1]
+    # small periodic boxes (fewer than 3 cells along an axis): explicit stencil, minimum image,
+    # each pair once, then the lists
+    nbrc, shift, mi = _stencil(ncell3, per3, length3, d)
+    dummy = np.empty(0, np.int32)
+    counts = _cell_pairs(sp, sR2, start, nbrc, shift, mi, length3, order, start, dummy, dummy,
+                         False)
+    offp = _exclusive_cumsum(counts)
+    pi = np.empty(offp[-1], dtype=np.int32)
+    pj = np.empty(offp[-1], dtype=np.int32)
+    _cell_pairs(sp, sR2, start, nbrc, shift, mi, length3, order, offp, pi, pj, True)
+    return _csr(pi, pj, n)
 
 
 def spatial_order(domain: Domain, positions: np.ndarray, cell_size: float) -> np.ndarray:
@@ -643,9 +709,7 @@ class NeighbourLists:
         """The lists of the pairs with ``r < max(R_s, R_t)`` for ``(N, d)`` positions (slots)."""
         pos = np.ascontiguousarray(positions, dtype=np.float64)
         n, d = pos.shape
-        si, sj = find_pairs(domain, pos, radius)
-        off, nbr = csr_from_pairs(si, sj, n)
-        del si, sj
+        off, nbr = neighbour_lists(domain, pos, radius)
         pos3 = np.zeros((n, 3))
         pos3[:, :d] = pos
         length = np.zeros(3)

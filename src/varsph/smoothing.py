@@ -192,6 +192,10 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     return out
 
 
+_SEARCH = 1.1
+"""Search radius of the H solve's candidate lists, in units of the current ``H``."""
+
+
 def _max_radius(domain: Domain) -> float:
     """The largest radius allowed by the periodic box (half the shortest periodic length)."""
     if domain.periodic.any():
@@ -262,13 +266,14 @@ def solve_smoothing_length(
         raise StateError(f"particle {i}: starting smoothing length must be positive, got {H[i]!r}")
     # Work in the sorted frame (cell order; see Smoothing): indices below are slots, reported
     # as particles through `order`.
-    order = spatial_order(domain, pos, 0.55 * float(H.max()))
+    # (cells of the search radius: the lists below are then built in this order, fastest)
+    order = spatial_order(domain, pos, float(min(_SEARCH * H.max(), Rcap)))
     pos = np.ascontiguousarray(pos[order])
     H = np.ascontiguousarray(H[order])
     zs = np.ascontiguousarray(np.asarray(z, dtype=np.float64)[order])
     xs = np.ascontiguousarray(np.asarray(x, dtype=np.float64)[order])
     target = eta**d * zs
-    R = np.minimum(1.1 * H, Rcap)
+    R = np.minimum(_SEARCH * H, Rcap)
     lo = np.zeros(n)
     hi = np.full(n, np.inf)
     active = np.ones(n, dtype=bool)
@@ -366,7 +371,7 @@ def fixed_smoothing(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.
     if not np.all(np.isfinite(H)) or np.any(H <= 0):
         i = int(np.flatnonzero(~(np.isfinite(H) & (H > 0)))[0])
         raise StateError(f"particle {i}: smoothing length must be positive, got {H[i]!r}")
-    o = spatial_order(domain, pos, 0.5 * float(H.max()))
+    o = spatial_order(domain, pos, float(H.max()))  # (the lists' cells: built fastest)
     Hs = np.ascontiguousarray(H[o])
     lists = NeighbourLists.build(domain, pos[o], Hs)
     S = list_sums(lists, Hs, np.ascontiguousarray(np.asarray(z, dtype=np.float64)[o]),
