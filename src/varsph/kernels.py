@@ -81,12 +81,21 @@ def w_dwq(q: float, kid: int, d: int) -> tuple[float, float]:
     to vector instructions. The branches on ``kid`` and ``d`` fold away when a compiled loop is
     specialised on them (:func:`varsph.loops.gather_with`).
     """
+    return w_dwq_iq(q, 1.0 / max(q, 1.0 / 3.0), kid, d)
+
+
+@nb.njit(cache=True, inline="always")
+def w_dwq_iq(q: float, iq: float, kid: int, d: int) -> tuple[float, float]:
+    """:func:`w_dwq` with ``iq = 1 / q`` given (``inf`` allowed at ``q = 0``): the M4 and M6
+    pieces beyond ``q = 1/2`` and ``1/3`` divide by ``q``, and a pair pass that needs the kernel
+    at two smoothing lengths then shares one division, ``1 / r``, between them
+    (``iq = H / r``)."""
     t = max(1.0 - q, 0.0)
     if kid == 0:  # M4
         w_in = 0.5 * (1.0 + 6.0 * q * q * (q - 1.0))
         f_in = 9.0 * q - 6.0
         w_out = t * t * t
-        f_out = -3.0 * t * t / max(q, 0.5)
+        f_out = -3.0 * t * t * min(iq, 2.0)
         inner = q < 0.5
         return (w_in if inner else w_out), (f_in if inner else f_out)
     if kid == 1:  # M6
@@ -98,9 +107,8 @@ def w_dwq(q: float, kid: int, d: int) -> tuple[float, float]:
         s = max(2.0 / 3.0 - q, 0.0)
         s2 = s * s
         s4 = s2 * s2
-        qs = max(q, 1.0 / 3.0)
         w2 = t4 * t - 6.0 * s4 * s  # (s = 0 beyond 2/3: the outer piece)
-        f2 = (-5.0 * t4 + 30.0 * s4) / qs
+        f2 = (-5.0 * t4 + 30.0 * s4) * min(iq, 3.0)
         first = q < 1.0 / 3.0
         return (w1 if first else w2), (f1 if first else f2)
     if d == 1:

@@ -41,7 +41,7 @@ def _bin(pos, lower, width, ncell):
 
 
 @nb.njit(cache=True)
-def _sort_cells(cell, ncells):
+def _count_sort(cell, ncells):
     count = np.zeros(ncells, dtype=np.int64)
     for c in cell:
         count[c] += 1
@@ -57,12 +57,54 @@ def _sort_cells(cell, ncells):
     return start, order
 
 
+@nb.njit(cache=True, parallel=True)
+def _sort_by_x(start, order, x):
+    """Sort each cell's entries of ``order`` by ``x`` (stable; in place, in parallel)."""
+    for c in nb.prange(start.size - 1):
+        a = start[c]
+        b = start[c + 1]
+        if b - a > 32:
+            sub = order[a:b].copy()
+            key = np.empty(b - a)
+            for k in range(b - a):
+                key[k] = x[sub[k]]
+            idx = np.argsort(key, kind="mergesort")
+            for k in range(b - a):
+                order[a + k] = sub[idx[k]]
+            continue
+        for k in range(a + 1, b):  # insertion sort: a cell holds few particles
+            o = order[k]
+            xo = x[o]
+            m = k
+            while m > a and x[order[m - 1]] > xo:
+                order[m] = order[m - 1]
+                m -= 1
+            order[m] = o
+
+
+def _sort_cells(cell: np.ndarray, ncells: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(start, order)``: the particles by cell (cell ``c`` holds ``order[start[c]:start[c+1]]``),
+    by their first coordinate ``x`` inside a cell. Rows of cells (consecutive along axis 0) are
+    then sorted by ``x`` as a whole, which bounds the candidates of the list search."""
+    start, order = _count_sort(cell, ncells)
+    _sort_by_x(start, order, np.ascontiguousarray(x))
+    return start, order
+
+
+_PAD = 16
+"""The list search's inner loops run over whole blocks of ``_PAD`` candidates (the vector
+width times the compiler's unrolling, so that no scalar remainder loop runs); the block past a
+range's end is masked out."""
+
+
 @nb.njit(cache=True)
 def _gather(pos, R, order):
-    """Coordinates ``(3, N)`` (zero beyond ``d``) and squared radii in cell order, contiguous."""
+    """Coordinates ``(3, N + _PAD)`` (zero beyond ``d``) and squared radii ``(N + _PAD,)`` in
+    cell order, contiguous; the ``_PAD`` entries at the end are zero (read, never used, by the
+    list search's vector loops)."""
     n, d = pos.shape
-    sp = np.zeros((3, n))
-    sR2 = np.empty(n)
+    sp = np.zeros((3, n + _PAD))
+    sR2 = np.zeros(n + _PAD)
     for s in range(n):
         i = order[s]
         sR2[s] = R[i] * R[i]
@@ -273,8 +315,10 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
     (``fill=True``) every slot's neighbours ``t != s`` with ``r**2 < max(R_s, R_t)**2``.
 
     Slots are the cell order of ``sp``/``sR2``; the lists are those of the particles
-    ``order[s]``, written at ``nbr[off[order[s]]:...]`` as ``order[t]`` (uint32). Threads take
-    contiguous ranges of cells. When ``order`` is the identity the fill is branch-free: the
+    ``order[s]``, written at ``nbr[off[order[s]]:...]`` as ``order[t]`` (uint32). The candidates
+    of a slot are, in each row range of adjacent cells, those within ``max(R)`` along axis 0
+    (slots are by axis 0 inside a cell: :func:`_sort_cells`). Threads take contiguous ranges
+    of cells. When ``order`` is the identity the fill is branch-free: the
     tests of a row range go to a small buffer (a loop that vectorises), then every candidate is
     written at the slot's next free entry, which advances only for a neighbour, so a rejected
     candidate is overwritten by the next write; past a list's end it lands on a later slot's
@@ -287,7 +331,7 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
     x = sp[0]
     y = sp[1]
     z = sp[2]
-    n = x.size
+    n = order.size
     ident = True
     for s in range(n):
         if order[s] != s:
@@ -296,12 +340,15 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
     maxrow = 0
     for c in range(ncells):
         maxrow = max(maxrow, start[c + 1] - start[c])
-    maxrow *= 3
+    maxrow = 3 * maxrow + _PAD
+    Rmax = np.sqrt(sR2.max()) * (1.0 + 1e-12) if n else 0.0  # (a margin for rounding)
     chunk = (ncells + nt - 1) // nt
     for th in nb.prange(nt):
         c0 = min(th * chunk, ncells)
         c1 = min((th + 1) * chunk, ncells)
         seg = np.empty((27 * 3, 5))
+        plo = np.empty(27 * 3, dtype=np.uint64)
+        phi = np.empty(27 * 3, dtype=np.uint64)
         buf = np.empty(maxrow, dtype=np.uint8)
         # the slots from the range's last non-empty list on write only their neighbours: their
         # spill would reach the next range (identity order: slot s's list is particle s's)
@@ -316,45 +363,52 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
             if s0 == s1:
                 continue
             m = _segments(c, start, ncell, periodic, length, seg)
+            for g in range(m):
+                plo[g] = np.uint64(seg[g, 0])
+                phi[g] = np.uint64(seg[g, 0])
             for s in range(s0, s1):
                 a = order[s]
                 Rs2 = sR2[s]
                 us = np.uint64(s)
-                if not fill:
-                    cnt = 0
-                    for g in range(m):
-                        xs = x[s] - seg[g, 2]
-                        ys = y[s] - seg[g, 3]
-                        zs = z[s] - seg[g, 4]
-                        # unsigned slots: no negative-index wrap, so the loops vectorise
-                        for t in range(np.uint64(seg[g, 0]), np.uint64(seg[g, 1])):
+                w = off[a]
+                safe = fill and (s >= last or not ident)
+                cnt = 0
+                for g in range(m):
+                    xs = x[s] - seg[g, 2]
+                    ys = y[s] - seg[g, 3]
+                    zs = z[s] - seg[g, 4]
+                    # the candidates with |x_t - x_s| <= R_max: a row range is sorted by x and
+                    # a cell's slots come by x, so both ends only move forward
+                    end = np.uint64(seg[g, 1])
+                    while plo[g] < end and x[plo[g]] < xs - Rmax:
+                        plo[g] += 1
+                    while phi[g] < end and x[phi[g]] <= xs + Rmax:
+                        phi[g] += 1
+                    lo = plo[g]
+                    ln = phi[g] - lo
+                    # whole blocks of _PAD (sp and sR2 are padded; the block's tail is masked)
+                    lnp = (ln + np.uint64(_PAD - 1)) & ~np.uint64(_PAD - 1)
+                    # unsigned slots: no negative-index wrap, so the loops vectorise
+                    if not fill:
+                        for j in range(lnp):
+                            t = lo + j
                             dx = xs - x[t]
                             dy = ys - y[t]
                             dz = zs - z[t]
-                            cnt += (dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us)
-                    off[a + 1] = cnt
-                    continue
-                w = off[a]
-                if s >= last or not ident:
-                    for g in range(m):
-                        xs = x[s] - seg[g, 2]
-                        ys = y[s] - seg[g, 3]
-                        zs = z[s] - seg[g, 4]
-                        for t in range(np.uint64(seg[g, 0]), np.uint64(seg[g, 1])):
+                            cnt += ((dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us)
+                                    & (j < ln))
+                        continue
+                    if safe:
+                        for j in range(ln):
+                            t = lo + j
                             dx = xs - x[t]
                             dy = ys - y[t]
                             dz = zs - z[t]
                             if (dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us):
                                 nbr[w] = order[t]
                                 w += 1
-                    continue
-                for g in range(m):
-                    xs = x[s] - seg[g, 2]
-                    ys = y[s] - seg[g, 3]
-                    zs = z[s] - seg[g, 4]
-                    lo = np.uint64(seg[g, 0])
-                    ln = np.uint64(seg[g, 1]) - lo
-                    for j in range(ln):
+                        continue
+                    for j in range(lnp):
                         t = lo + j
                         dx = xs - x[t]
                         dy = ys - y[t]
@@ -363,6 +417,8 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
                     for j in range(ln):
                         nbr[w] = lo + j
                         w += buf[j]
+                if not fill:
+                    off[a + 1] = cnt
 
 
 @nb.njit(cache=True)
@@ -468,7 +524,7 @@ def neighbour_lists(domain: Domain, positions: np.ndarray,
         return np.zeros(1, dtype=np.int64), np.empty(0, dtype=np.uint32)
     rmax = float(R.max())
     ncell3, _, cell = _cells(domain, pos, rmax)
-    start, order = _sort_cells(cell, int(np.prod(ncell3)))
+    start, order = _sort_cells(cell, int(np.prod(ncell3)), pos[:, 0])
     sp, sR2 = _gather(pos, R, order)
     nt = n_threads()
     if np.all((per3 == 0) | (ncell3 >= 3)):
@@ -495,8 +551,8 @@ def neighbour_lists(domain: Domain, positions: np.ndarray,
 def spatial_order(domain: Domain, positions: np.ndarray, cell_size: float) -> np.ndarray:
     """A permutation (int64) that puts the particles in cell order: cells of about
     ``cell_size`` (at least, and at most ``4 N`` cells), in lexicographic order (axis 0 fastest),
-    the original order kept inside a cell. Arrays gathered with it are spatially local, which
-    makes the pair loops' memory accesses cache-friendly."""
+    by the first coordinate inside a cell (ties in the original order). Arrays gathered with it
+    are spatially local, which makes the pair loops' memory accesses cache-friendly."""
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     if pos.shape[0] == 0:
         return np.empty(0, np.int64)
@@ -504,7 +560,7 @@ def spatial_order(domain: Domain, positions: np.ndarray, cell_size: float) -> np
     if not (np.isfinite(cs) and cs > 0):
         raise StateError(f"cell size must be positive and finite, got {cell_size!r}")
     ncell3, _, cell = _cells(domain, pos, cs)
-    return _sort_cells(cell, int(np.prod(ncell3)))[1]
+    return _sort_cells(cell, int(np.prod(ncell3)), pos[:, 0])[1]
 
 
 @nb.njit(cache=True, parallel=True)

@@ -24,7 +24,7 @@ from .dissipation import Dissipation, dissipation_pair
 from .domain import Domain
 from .eos import IdealGas
 from .errors import ConfigError, StateError
-from .kernels import NORM, Kernel, kernel_F, w_dwq
+from .kernels import NORM, Kernel, kernel_F, w_dwq_iq
 from .loops import FAST, TERM_SIG, gather_with
 from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
@@ -68,8 +68,8 @@ def momentum_energy_term(dx, r, i, j, H, props, par, ipar, out_a, out_b):
 
 
 # Columns of the table of the step's gather force pass (:func:`force_gather_term`): the ideal
-# part's inputs, 1/H and C_d / H**(d+2), the dissipation inputs, the velocity (3 columns).
-_GM, _GX, _GZ, _GPSI, _GQ, _GIH, _GCF, _GRHO, _GC, _GP, _GU, _GALPHA, _GV = range(13)
+# part's inputs, H, 1/H and C_d / H**(d+2), the dissipation inputs, the velocity (3 columns).
+_GM, _GX, _GZ, _GPSI, _GQ, _GH, _GIH, _GCF, _GRHO, _GC, _GP, _GU, _GALPHA, _GV = range(14)
 _GROWS = _GV + 3
 
 
@@ -86,8 +86,9 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
     (computed from ``b``) is the opposite one. Zero beyond ``max(H_a, H_b)``.
     """
     r = np.sqrt(r2)
-    F_a = props[s, _GCF] * w_dwq(r * props[s, _GIH], kid, d)[1]
-    F_b = props[t, _GCF] * w_dwq(r * props[t, _GIH], kid, d)[1]
+    inv_r = 1.0 / max(r, 1e-300)  # (one division for both kernel factors and the viscosity)
+    F_a = props[s, _GCF] * w_dwq_iq(r * props[s, _GIH], props[s, _GH] * inv_r, kid, d)[1]
+    F_b = props[t, _GCF] * w_dwq_iq(r * props[t, _GIH], props[t, _GH] * inv_r, kid, d)[1]
     g_a, g_b, sp = ideal_pair(F_a, F_b, props[s, _GX], props[t, _GX], props[s, _GZ],
                               props[t, _GZ], props[s, _GPSI], props[t, _GPSI], props[s, _GQ],
                               props[t, _GQ])
@@ -95,7 +96,7 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
           + (props[s, _GV + 2] - props[t, _GV + 2]) * dz)
     # (always evaluated, without a branch: with dissipation off alpha = alpha_u = 0 make every
     # term an exact zero)
-    fv, heat, q = dissipation_pair(r, vr, 0.5 * (F_a + F_b), props[s, _GM] * props[t, _GM],
+    fv, heat, q = dissipation_pair(r, inv_r, vr, 0.5 * (F_a + F_b), props[s, _GM] * props[t, _GM],
                                    0.5 * (props[s, _GRHO] + props[t, _GRHO]),
                                    0.5 * (props[s, _GALPHA] + props[t, _GALPHA]),
                                    props[s, _GC] + props[t, _GC], props[s, _GP] - props[t, _GP],
@@ -287,7 +288,8 @@ class NewtonianFormulation:
         props[:, _GZ] = z[o]
         props[:, _GPSI] = sm.psi[o]
         props[:, _GQ] = Q[o]
-        props[:, _GIH] = 1.0 / sm.H[o]
+        props[:, _GH] = sm.H[o]
+        props[:, _GIH] = 1.0 / props[:, _GH]
         props[:, _GCF] = NORM[self.kernel.id, d - 1] * props[:, _GIH] ** (d + 2)
         props[:, _GRHO] = rho[o]
         props[:, _GC] = c[o]

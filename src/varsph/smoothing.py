@@ -157,6 +157,24 @@ def _zx_pass(kid: int, d: int):
     return run
 
 
+@nb.njit(cache=True, parallel=True)
+def _finish_sums(out, props, active, C, W0, dW0, d, nw):
+    """Scale the raw sums of :func:`_z_pass`/:func:`_zx_pass` (rows where ``active`` is set, or
+    all rows with ``active`` empty) to ``sum_b w_b W(r_ab, H_a)`` and ``sum_b w_b dW/dH``,
+    adding the self term (``W(0, H) = C w(0) / H**d``; columns of ``props``: the weights and
+    ``1/H``)."""
+    for s in nb.prange(out.shape[0]):
+        if active.size and not active[s]:
+            continue
+        ih = props[s, 2]
+        ihd = ih**d
+        cw = C * ihd
+        for k in range(nw):
+            wt = props[s, k]
+            out[s, 2 * k] = cw * out[s, 2 * k] + wt * W0 * ihd
+            out[s, 2 * k + 1] = -cw * ih * out[s, 2 * k + 1] + wt * dW0 * ihd * ih
+
+
 def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray | None,
               kernel_id: int, d: int, active: np.ndarray | None = None,
               out: np.ndarray | None = None) -> np.ndarray:
@@ -180,15 +198,8 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     (_z_pass if x is None else _zx_pass)(int(kernel_id), int(d))(
         lists.off, lists.nbr, lists.pos, lists.length, lists.inv_length, props, out, act,
         n_threads())
-    sel = slice(None) if active is None else active
     W0, _, dW0 = kernel_all(0.0, 1.0, int(kernel_id), int(d))  # the self term at H = 1
-    cw = NORM[kernel_id, d - 1] * ih[sel] ** d
-    res = out[sel]
-    wts = [props[sel, 0], props[sel, 1]]
-    for k in range(nw):
-        res[:, 2 * k] = cw * res[:, 2 * k] + wts[k] * W0 * ih[sel] ** d
-        res[:, 2 * k + 1] = -cw * ih[sel] * res[:, 2 * k + 1] + wts[k] * dW0 * ih[sel] ** (d + 1)
-    out[sel] = res
+    _finish_sums(out, props, act, float(NORM[kernel_id, d - 1]), W0, dW0, int(d), nw)
     return out
 
 
@@ -226,6 +237,46 @@ def constraint_residual(H: np.ndarray, n_tilde: np.ndarray, z: np.ndarray, eta: 
     """Relative residual ``|H^d n - eta^d z| / (eta^d z)`` of the constraint (SPEC §9 T6)."""
     target = eta**d * z
     return np.abs(H**d * n_tilde - target) / target
+
+
+@nb.njit(cache=True, parallel=True, error_model="numpy")
+def _newton_step(H, sums, target, lo, hi, R, active, stuck, tol, d):
+    """One safeguarded Newton step on ``f(H) = H**d n(H) - eta**d z`` (SPEC §3.2) for the
+    ``active`` slots (sums of :func:`list_sums`: ``n`` and ``dn/dH``), in place; returns
+    whether any slot is still active.
+
+    The bracket ``[lo, hi]`` narrows with the sign of ``f``; a step leaving it (or with
+    ``f' <= 0``) is replaced by bisection (doubling while there is no upper bound). A root
+    beyond the search radius ``R`` marks the slot ``stuck``. Converged: the residual and the
+    Newton step are both below ``tol``; the (quadratically smaller) Newton correction is then
+    still applied, which makes the final ``H`` independent of the starting guess to rounding
+    (time reversibility).
+    """
+    more = 0
+    for s in nb.prange(H.size):
+        if not active[s]:
+            continue
+        Ha = H[s]
+        Hd = Ha**d
+        f = Hd * sums[s, 0] - target[s]
+        fp = d * Hd / Ha * sums[s, 0] + Hd * sums[s, 1]
+        if f < 0:
+            lo[s] = max(lo[s], Ha)
+        if f > 0:
+            hi[s] = min(hi[s], Ha)
+        Hn = Ha - f / fp
+        bad = not np.isfinite(Hn) or Hn < lo[s] or Hn > hi[s] or fp <= 0
+        if bad:
+            Hn = 0.5 * (lo[s] + hi[s]) if np.isfinite(hi[s]) else 2.0 * Ha
+        # points beyond the search radius cannot be evaluated with these lists
+        st = Hn >= R[s] and f <= 0
+        Hn = min(Hn, R[s])
+        conv = abs(Hn - Ha) / Ha < tol and abs(f) < tol * target[s] and not st
+        H[s] = Ha if conv and bad else Hn
+        stuck[s] = st
+        active[s] = not (conv or st)
+        more += active[s]
+    return more > 0
 
 
 def solve_smoothing_length(
@@ -285,30 +336,7 @@ def solve_smoothing_length(
         for _it in range(max_iter):
             total_iter += 1
             list_sums(lists, H, zs, None, kernel_id, d, active=active, out=sums)
-            a = np.flatnonzero(active)
-            Ha = H[a]
-            Hd = Ha**d
-            f = Hd * sums[a, 0] - target[a]
-            fp = d * Hd / Ha * sums[a, 0] + Hd * sums[a, 1]
-            lo[a] = np.where(f < 0, np.maximum(lo[a], Ha), lo[a])
-            hi[a] = np.where(f > 0, np.minimum(hi[a], Ha), hi[a])
-            with np.errstate(divide="ignore", invalid="ignore"):
-                Hn = Ha - f / fp
-            bad = ~np.isfinite(Hn) | (Hn < lo[a]) | (Hn > hi[a]) | (fp <= 0)
-            Hb = np.where(np.isfinite(hi[a]), 0.5 * (lo[a] + hi[a]), 2.0 * Ha)
-            Hn = np.where(bad, Hb, Hn)
-            # Points beyond the search radius cannot be evaluated with these lists.
-            st = (Hn >= R[a]) & (f <= 0)
-            Hn = np.minimum(Hn, R[a])
-            step = np.abs(Hn - Ha) / Ha
-            # Converged: the residual at H and the Newton step are both below tol; the
-            # (quadratically smaller) Newton correction is then still applied, which makes the
-            # final H independent of the starting guess to rounding (time reversibility).
-            conv = (step < tol) & (np.abs(f) < tol * target[a]) & ~st
-            H[a] = np.where(conv & bad, Ha, Hn)
-            stuck[a] = st
-            active[a] = ~(conv | st)
-            if not active.any():
+            if not _newton_step(H, sums, target, lo, hi, R, active, stuck, tol, d):
                 break
         if not stuck.any():
             break
