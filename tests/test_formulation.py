@@ -144,3 +144,33 @@ def test_step_rates_do_not_depend_on_the_thread_count():
     assert np.array_equal(off1, off2) and np.array_equal(nbr1, nbr2)
     for a, b in zip(rates1, rates2, strict=True):
         assert np.abs(a - b).max() <= 1e-13 * np.abs(a).max()
+
+
+def test_signal_speed_equals_pairwise_maximum_and_keeps_nan():
+    """The signal-speed pass (a maximum taken on the bits of the floats) equals a brute-force
+    maximum over pairs (SPEC §8), and a NaN sound speed comes out as NaN, not hidden."""
+    import dataclasses
+
+    from varsph import problems
+    from varsph.neighbours import brute_force_pairs
+
+    sim = problems.get("kelvin_helmholtz").build(n=16)
+    st = sim.state
+    r = sim.formulation.evaluate(sim.domain, st.positions, st.velocities, st.masses, st.thermal,
+                                 st.smoothing_length, alpha=st.alpha)
+    got = sim.formulation.signal_speed(sim.domain, st.positions, st.velocities, r)
+    H, c, v = r.smoothing_length, r.sound_speed, st.velocities
+    pairs = np.array(sorted(brute_force_pairs(sim.domain, st.positions, H)))
+    i, j = pairs[:, 0], pairs[:, 1]
+    dx = sim.domain.displacement(st.positions[i], st.positions[j])
+    rr = np.linalg.norm(dx, axis=1)
+    vsig = c[i] + c[j] - 3.0 * np.minimum(0.0, ((v[i] - v[j]) * dx).sum(axis=1) / rr)
+    ref = 2.0 * c
+    np.maximum.at(ref, i, vsig)
+    np.maximum.at(ref, j, vsig)
+    assert np.abs(got / ref - 1.0).max() < 1e-13
+    bad = c.copy()
+    bad[5] = np.copysign(np.nan, -1.0)  # (the sign of the NaNs that arithmetic makes on x86)
+    out = sim.formulation.signal_speed(sim.domain, st.positions, v,
+                                       dataclasses.replace(r, sound_speed=bad))
+    assert np.isnan(out[5]) and np.isnan(out[j[i == 5]]).all()

@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
 from numba import types
+from numba.extending import intrinsic
 
 from .domain import min_image
 
@@ -182,3 +184,18 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, props, par, kid, 
     for th in nb.prange(nt):
         _gather_slots(term, zero, th * chunk, min(n, (th + 1) * chunk), off, nbr, pos, length,
                       inv_length, props, par, kid, d, out, active)
+
+
+@intrinsic
+def float_bits(typingctx, x):
+    """The bits of a float64 as an int64 (no conversion). For floats with the sign bit clear
+    (``abs(x)``; a NaN then compares above every other value) the order of the bits is the
+    order of the values: a maximum over them taken on their bits is an integer reduction,
+    which the compiler vectorises without assuming finite values (a NaN still comes out)."""
+    if x != types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return types.int64(types.float64), codegen

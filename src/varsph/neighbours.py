@@ -693,27 +693,40 @@ def pairs_from_csr(off: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 @nb.njit(cache=True, parallel=True, fastmath={"nsz"})
-def _csr_keep(off, nbr, pos, length, inv_length, R, kept):
-    """Compact each slot's list inside its own range (in parallel); ``kept[s]`` its new length."""
-    for s in nb.prange(off.size - 1):
-        xs = pos[s, 0]
-        ys = pos[s, 1]
-        zs = pos[s, 2]
-        Rs = R[s]
-        w = off[s]
-        for k in range(np.uint64(off[s]), np.uint64(off[s + 1])):
-            t = nbr[k]
-            # minimum image without branches (length 0 on open axes), as in the gather loops
-            dx = xs - pos[t, 0]
-            dx -= length[0] * np.floor(dx * inv_length[0] + 0.5)
-            dy = ys - pos[t, 1]
-            dy -= length[1] * np.floor(dy * inv_length[1] + 0.5)
-            dz = zs - pos[t, 2]
-            dz -= length[2] * np.floor(dz * inv_length[2] + 0.5)
-            Rm = max(Rs, R[t])
-            nbr[w] = t  # branch-free: written always, kept if inside (w <= k: in place)
-            w += dx * dx + dy * dy + dz * dz < Rm * Rm
-        kept[s] = w - off[s]
+def _csr_keep(off, nbr, pos, length, inv_length, R, kept, nt):
+    """Compact each slot's list inside its own range (threads take contiguous slot ranges);
+    ``kept[s]`` its new length. The tests of a list go to a buffer (a loop that vectorises),
+    then the list is compacted without branches."""
+    n = off.size - 1
+    most = 0
+    for s in range(n):
+        most = max(most, off[s + 1] - off[s])
+    chunk = (n + nt - 1) // nt
+    for th in nb.prange(nt):
+        buf = np.empty(most, dtype=np.uint8)
+        for s in range(min(th * chunk, n), min((th + 1) * chunk, n)):
+            xs = pos[s, 0]
+            ys = pos[s, 1]
+            zs = pos[s, 2]
+            Rs = R[s]
+            k0 = np.uint64(off[s])
+            m = np.uint64(off[s + 1]) - k0
+            for j in range(m):
+                t = nbr[k0 + j]
+                # minimum image without branches (length 0 on open axes), as in the gather loops
+                dx = xs - pos[t, 0]
+                dx -= length[0] * np.floor(dx * inv_length[0] + 0.5)
+                dy = ys - pos[t, 1]
+                dy -= length[1] * np.floor(dy * inv_length[1] + 0.5)
+                dz = zs - pos[t, 2]
+                dz -= length[2] * np.floor(dz * inv_length[2] + 0.5)
+                Rm = max(Rs, R[t])
+                buf[j] = dx * dx + dy * dy + dz * dz < Rm * Rm
+            w = k0
+            for j in range(m):
+                nbr[w] = nbr[k0 + j]  # written always, kept if inside (w <= k0 + j: in place)
+                w += buf[j]
+            kept[s] = w - k0
 
 
 @nb.njit(cache=True)
@@ -731,7 +744,7 @@ def _csr_close_gaps(off, nbr, kept):
 
 def _csr_compact(off, nbr, pos, length, inv_length, R):
     kept = np.empty(off.size - 1, dtype=np.int64)
-    _csr_keep(off, nbr, pos, length, inv_length, R, kept)
+    _csr_keep(off, nbr, pos, length, inv_length, R, kept, n_threads())
     return _csr_close_gaps(off, nbr, kept)
 
 

@@ -25,7 +25,7 @@ from .domain import Domain
 from .eos import IdealGas
 from .errors import ConfigError, StateError
 from .kernels import NORM, Kernel, kernel_F, w_dwq_iq
-from .loops import FAST, TERM_SIG, gather_with
+from .loops import FAST, TERM_SIG, float_bits, gather_with
 from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
 from .smoothing import Smoothing, check_settings, fixed_smoothing, solve_smoothing_length
@@ -119,12 +119,15 @@ def _force_pass(kid: int, d: int):
 @nb.njit(inline="always")
 def signal_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
     """``v_dt = c_a + c_b - 3 min(0, v_ab . e_ab)`` over pairs within ``max(H_a, H_b)`` (SPEC
-    §8), the maximum kept (gather form; columns: sound speed, H, velocity)."""
+    §8), the maximum kept (gather form; columns: sound speed, H, velocity), as the bits of
+    the float (:func:`varsph.loops.float_bits`; the pass's output is read as float64)."""
     vr = ((props[s, 2] - props[t, 2]) * dx + (props[s, 3] - props[t, 3]) * dy
           + (props[s, 4] - props[t, 4]) * dz)
     v = props[s, 0] + props[t, 0] - 3.0 * min(0.0, vr) / max(np.sqrt(r2), 1e-300)
     h = max(props[s, 1], props[t, 1])
-    return (max(acc[0], v if r2 < h * h else 0.0),)
+    # (v >= 0: the maximum is taken on the bits of |v|, an integer reduction that vectorises;
+    # abs clears the sign of a zero and of a NaN, which then still comes out)
+    return (max(acc[0], float_bits(abs(v if r2 < h * h else 0.0))),)
 
 
 @cache
@@ -132,8 +135,8 @@ def _signal_pass(kid: int, d: int):
     """The compiled :func:`signal_gather_term` pass."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, props, par, out, nt):
-        gather_with(signal_gather_term, (0.0,), off, nbr, pos, length, inv_length, props, par,
-                    kid, d, out, np.empty(0, dtype=np.bool_), nt)
+        gather_with(signal_gather_term, (np.int64(0),), off, nbr, pos, length, inv_length, props,
+                    par, kid, d, out, np.empty(0, dtype=np.bool_), nt)
     return run
 
 
@@ -339,7 +342,8 @@ class NewtonianFormulation:
         props[:, 2:2 + d] = velocities[o]
         out_s = np.zeros((n, 1))
         _signal_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
-                                        lists.inv_length, props, np.zeros(1), out_s, n_threads())
+                                        lists.inv_length, props, np.zeros(1),
+                                        out_s.view(np.int64), n_threads())  # (written as bits)
         out = np.empty_like(out_s)
         out[o] = out_s
         return np.maximum(out[:, 0], 2.0 * rates.sound_speed)
