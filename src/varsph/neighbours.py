@@ -430,14 +430,30 @@ def _exclusive_cumsum(counts):
     return off
 
 
+@nb.njit(cache=True)
+def _bounds(pos):
+    """Per-axis minimum and maximum of ``(N, d)`` positions (one pass; N >= 1)."""
+    lo = pos[0].copy()
+    hi = pos[0].copy()
+    for i in range(1, pos.shape[0]):
+        for k in range(pos.shape[1]):
+            lo[k] = min(lo[k], pos[i, k])
+            hi[k] = max(hi[k], pos[i, k])
+    return lo, hi
+
+
 def _cells(domain: Domain, pos: np.ndarray, cs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Bin ``(N, d)`` positions into cells at least ``cs`` wide (grown until there are at most
     ``4 N + 27``; periodic axes split evenly, open axes span the particles): ``(ncell (3,),
     width (d,), cell (N,))``."""
     n = pos.shape[0]
     per = domain.periodic
-    lower = np.where(per, domain.lower, pos.min(axis=0))
-    extent = np.where(per, domain.length, np.ptp(pos, axis=0))
+    lower = domain.lower.copy()
+    extent = domain.length.copy()
+    if not per.all():  # open axes span the particles
+        lo, hi = _bounds(pos)
+        lower = np.where(per, lower, lo)
+        extent = np.where(per, extent, hi - lo)
     while True:
         ncell = np.maximum(1, np.floor(extent / cs).astype(np.int64) + np.where(per, 0, 1))
         if np.prod(ncell.astype(np.float64)) <= 4.0 * n + 27.0:

@@ -285,22 +285,24 @@ class NewtonianFormulation:
         # the pair pass gathers over the smoothing's neighbour lists (sorted frame, local memory)
         lists = _lists_of(domain, positions, sm)
         o = sm.order
-        props = np.zeros((n, _GROWS))
-        props[:, _GM] = masses[o]
-        props[:, _GX] = x[o]
-        props[:, _GZ] = z[o]
-        props[:, _GPSI] = sm.psi[o]
-        props[:, _GQ] = Q[o]
-        props[:, _GH] = sm.H[o]
-        props[:, _GIH] = 1.0 / props[:, _GH]
-        props[:, _GCF] = NORM[self.kernel.id, d - 1] * props[:, _GIH] ** (d + 2)
-        props[:, _GRHO] = rho[o]
-        props[:, _GC] = c[o]
-        props[:, _GP] = P[o]
-        props[:, _GU] = u[o]
+        table = np.zeros((n, _GROWS))  # (in particle order, then its rows in the sorted frame)
+        table[:, _GM] = masses
+        table[:, _GX] = x
+        table[:, _GZ] = z
+        table[:, _GPSI] = sm.psi
+        table[:, _GQ] = Q
+        table[:, _GH] = sm.H
+        table[:, _GIH] = 1.0 / sm.H
+        table[:, _GCF] = NORM[self.kernel.id, d - 1] * table[:, _GIH] ** (d + 2)
+        table[:, _GRHO] = rho
+        table[:, _GC] = c
+        table[:, _GP] = P
+        table[:, _GU] = u
         if diss is not None:
-            props[:, _GALPHA] = alpha[o]
-        props[:, _GV:_GV + d] = velocities[o]
+            table[:, _GALPHA] = alpha
+        table[:, _GV:_GV + d] = velocities
+        props = np.take(table, o, axis=0)
+        del table
         par = np.array([0.0 if diss is None else diss.alpha_u])
         out_s = np.zeros((n, 6))
         _force_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
