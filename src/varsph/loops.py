@@ -199,3 +199,19 @@ def float_bits(typingctx, x):
         return builder.bitcast(args[0], ir.IntType(64))
 
     return types.int64(types.float64), codegen
+
+
+@nb.njit(cache=True, parallel=True)
+def _put_columns(table, k, values, order):
+    for s in nb.prange(order.size):
+        i = order[s]
+        for c in range(values.shape[1]):
+            table[s, k + c] = values[i, c]
+
+
+def put_columns(table: np.ndarray, k: int, values: np.ndarray, order: np.ndarray) -> None:
+    """``table[s, k:k + m] = values[order[s]]`` for ``(N,)`` (``m = 1``) or ``(N, m)``
+    ``values``: a per-particle column of a gather pass's table, in the sorted frame, written in
+    one compiled pass (no temporary arrays)."""
+    v = np.asarray(values, dtype=np.float64)
+    _put_columns(table, int(k), v.reshape(v.shape[0], -1), order)

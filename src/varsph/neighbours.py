@@ -550,7 +550,13 @@ def neighbour_lists(domain: Domain, positions: np.ndarray,
         np.cumsum(off, out=off)
         nbr = np.empty(off[-1] + 1, dtype=np.uint32)  # (+1: the fill's spare entry)
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, True, nt)
-        return off, nbr[:-1]
+        # (dropping the spare in place keeps nbr the owner of its memory: compaction can then
+        # shrink it, see NeighbourLists.compact)
+        try:
+            nbr.resize(int(off[-1]))
+        except ValueError:  # (another reference, e.g. a debugger's: a view then)
+            nbr = nbr[:-1]
+        return off, nbr
     # small periodic boxes (fewer than 3 cells along an axis): explicit stencil, minimum image,
     # each pair once, then the lists
     nbrc, shift, mi = _stencil(ncell3, per3, length3, d)
@@ -806,7 +812,15 @@ class NeighbourLists:
 
     def compact(self, domain: Domain, radius: np.ndarray) -> None:
         """Keep the neighbours within ``max(R_s, R_t)`` (in place)."""
-        self.nbr = compact_csr(self.off, self.nbr, self.pos, self.length, self.inv_length, radius)
+        m = _csr_compact(self.off, self.nbr, self.pos, self.length, self.inv_length,
+                         np.ascontiguousarray(radius, dtype=np.float64))
+        nbr = self.nbr
+        self.nbr = None
+        try:  # shrink in place (the memory of the tail goes back) when nothing else refers to it
+            nbr.resize(m)
+        except ValueError:
+            nbr = nbr[:m]
+        self.nbr = nbr
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """``(si, sj)``: each pair once (int32, ``si < sj``)."""

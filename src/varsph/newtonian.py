@@ -25,7 +25,7 @@ from .domain import Domain
 from .eos import IdealGas
 from .errors import ConfigError, StateError
 from .kernels import NORM, Kernel, kernel_F, w_dwq_iq
-from .loops import FAST, TERM_SIG, float_bits, gather_with
+from .loops import FAST, TERM_SIG, float_bits, gather_with, put_columns
 from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
 from .smoothing import Smoothing, check_settings, fixed_smoothing, solve_smoothing_length
@@ -285,24 +285,14 @@ class NewtonianFormulation:
         # the pair pass gathers over the smoothing's neighbour lists (sorted frame, local memory)
         lists = _lists_of(domain, positions, sm)
         o = sm.order
-        table = np.zeros((n, _GROWS))  # (in particle order, then its rows in the sorted frame)
-        table[:, _GM] = masses
-        table[:, _GX] = x
-        table[:, _GZ] = z
-        table[:, _GPSI] = sm.psi
-        table[:, _GQ] = Q
-        table[:, _GH] = sm.H
-        table[:, _GIH] = 1.0 / sm.H
-        table[:, _GCF] = NORM[self.kernel.id, d - 1] * table[:, _GIH] ** (d + 2)
-        table[:, _GRHO] = rho
-        table[:, _GC] = c
-        table[:, _GP] = P
-        table[:, _GU] = u
+        props = np.zeros((n, _GROWS))  # (the sorted frame: slot s is particle o[s])
+        for k, col in ((_GM, masses), (_GX, x), (_GZ, z), (_GPSI, sm.psi), (_GQ, Q), (_GH, sm.H),
+                       (_GRHO, rho), (_GC, c), (_GP, P), (_GU, u), (_GV, velocities)):
+            put_columns(props, k, col, o)
         if diss is not None:
-            table[:, _GALPHA] = alpha
-        table[:, _GV:_GV + d] = velocities
-        props = np.take(table, o, axis=0)
-        del table
+            put_columns(props, _GALPHA, alpha, o)
+        props[:, _GIH] = 1.0 / props[:, _GH]
+        props[:, _GCF] = NORM[self.kernel.id, d - 1] * props[:, _GIH] ** (d + 2)
         par = np.array([0.0 if diss is None else diss.alpha_u])
         out_s = np.zeros((n, 6))
         _force_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
@@ -339,9 +329,8 @@ class NewtonianFormulation:
         o = rates.smoothing.order
         n = velocities.shape[0]
         props = np.zeros((n, 5))
-        props[:, 0] = rates.sound_speed[o]
-        props[:, 1] = rates.smoothing_length[o]
-        props[:, 2:2 + d] = velocities[o]
+        for k, col in ((0, rates.sound_speed), (1, rates.smoothing_length), (2, velocities)):
+            put_columns(props, k, col, o)
         out_s = np.zeros((n, 1))
         _signal_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
                                         lists.inv_length, props, np.zeros(1),
