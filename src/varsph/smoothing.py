@@ -203,8 +203,11 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     return out
 
 
-_SEARCH = 1.1
-"""Search radius of the H solve's candidate lists, in units of the current ``H``."""
+_SEARCH = 1.05
+"""Search radius of the H solve's candidate lists, in units of the current ``H`` (the guess,
+which the integrator predicts from the velocity divergence): a root beyond it costs a rebuild
+of the lists (measured: 8 extra in the 299 solves of the Sod tube, as with 1.1; the Sedov blasts
+need none), while every list entry is paid in each Newton pass and in memory."""
 
 
 def _max_radius(domain: Domain) -> float:
