@@ -353,7 +353,7 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
         # the slots from the range's last non-empty list on write only their neighbours: their
         # spill would reach the next range (identity order: slot s's list is particle s's)
         last = start[c0]
-        for s in range(start[c1] - 1, start[c0] - 1, -1):
+        for s in range(start[c1] - 1, start[c0] - 1, -1) if fill else range(0):
             if off[s + 1] > off[s]:
                 last = s
                 break
