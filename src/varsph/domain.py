@@ -85,15 +85,9 @@ class Domain:
                 )
 
     def wrap(self, positions: np.ndarray) -> None:
-        """Map positions on periodic axes back into ``[lower, upper)`` in place."""
-        for k in np.flatnonzero(self.periodic):
-            lo, L = self.lower[k], self.length[k]
-            x = positions[:, k]
-            np.subtract(x, lo, out=x)
-            np.mod(x, L, out=x)
-            x[x >= L] = 0.0  # mod of a tiny negative number can round up to L
-            np.add(x, lo, out=x)
-            x[x >= self.upper[k]] = lo  # adding lo back can round up to the upper corner
+        """Map positions ``(N, d)`` on periodic axes back into ``[lower, upper)`` in place."""
+        if self.periodic.any():
+            _wrap(positions, self.lower, self.length, self.upper, self.periodic_int)
 
     def displacement(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Minimum-image displacement ``a - b`` (arrays of shape ``(..., d)``)."""
@@ -113,6 +107,20 @@ class Domain:
     def __repr__(self) -> str:
         return (f"Domain(dimension={self.dimension}, box={self.box.tolist()}, "
                 f"periodic={self.periodic.tolist()})")
+
+
+@nb.njit(cache=True, parallel=True)
+def _wrap(pos, lower, length, upper, periodic):
+    for i in nb.prange(pos.shape[0]):
+        for k in range(pos.shape[1]):
+            if periodic[k]:
+                x = (pos[i, k] - lower[k]) % length[k]
+                if x >= length[k]:  # the remainder of a tiny negative number can round up to L
+                    x = 0.0
+                x += lower[k]
+                if x >= upper[k]:  # adding the lower corner back can round up to the upper one
+                    x = lower[k]
+                pos[i, k] = x
 
 
 @nb.njit(cache=True, inline="always")

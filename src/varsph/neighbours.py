@@ -751,33 +751,30 @@ def _csr_keep(off, nbr, pos, length, inv_length, R, kept, nt):
             kept[s] = w - k0
 
 
-@nb.njit(cache=True)
-def _csr_close_gaps(off, nbr, kept):
-    w = 0
-    for s in range(off.size - 1):
-        start = off[s]
+@nb.njit(cache=True, parallel=True)
+def _csr_moved(off, nbr, kept, new_off):
+    """The first ``kept[s]`` entries of each list, packed at ``new_off`` (in parallel)."""
+    out = np.empty(new_off[-1], dtype=np.uint32)
+    for s in nb.prange(kept.size):
+        a = off[s]
+        b = new_off[s]
         for k in range(kept[s]):
-            nbr[w + k] = nbr[start + k]
-        off[s] = w
-        w += kept[s]
-    off[off.size - 1] = w
-    return w
-
-
-def _csr_compact(off, nbr, pos, length, inv_length, R):
-    kept = np.empty(off.size - 1, dtype=np.int64)
-    _csr_keep(off, nbr, pos, length, inv_length, R, kept, n_threads())
-    return _csr_close_gaps(off, nbr, kept)
+            out[b + k] = nbr[a + k]
+    return out
 
 
 def compact_csr(off: np.ndarray, nbr: np.ndarray, pos: np.ndarray, length: np.ndarray,
-                inv_length: np.ndarray, radius: np.ndarray) -> np.ndarray:
-    """Keep, in place, the neighbours within ``max(R_s, R_t)`` (order kept); returns the view of
-    ``nbr`` in use (``off`` is updated). ``pos`` is ``(N, 3)``, ``length`` and ``inv_length`` as
-    in :class:`NeighbourLists`."""
-    m = _csr_compact(off, nbr, pos, length, inv_length,
-                     np.ascontiguousarray(radius, dtype=np.float64))
-    return nbr[:m]
+                inv_length: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The lists ``(off, nbr)`` of the neighbours within ``max(R_s, R_t)`` (order kept): new
+    arrays of the size kept (``nbr`` is overwritten). ``pos`` is ``(N, 3)``, ``length`` and
+    ``inv_length`` as in :class:`NeighbourLists`."""
+    kept = np.empty(off.size - 1, dtype=np.int64)
+    _csr_keep(off, nbr, pos, length, inv_length, np.ascontiguousarray(radius, dtype=np.float64),
+              kept, n_threads())
+    new_off = np.zeros(off.size, dtype=np.int64)
+    np.cumsum(kept, out=new_off[1:])
+    return new_off, _csr_moved(off, nbr, kept, new_off)
+
 
 @dataclass
 class NeighbourLists:
@@ -811,16 +808,10 @@ class NeighbourLists:
         return cls(off=off, nbr=nbr, pos=pos3, length=length, inv_length=inv)
 
     def compact(self, domain: Domain, radius: np.ndarray) -> None:
-        """Keep the neighbours within ``max(R_s, R_t)`` (in place)."""
-        m = _csr_compact(self.off, self.nbr, self.pos, self.length, self.inv_length,
-                         np.ascontiguousarray(radius, dtype=np.float64))
-        nbr = self.nbr
-        self.nbr = None
-        try:  # shrink in place (the memory of the tail goes back) when nothing else refers to it
-            nbr.resize(m)
-        except ValueError:
-            nbr = nbr[:m]
-        self.nbr = nbr
+        """Keep the neighbours within ``max(R_s, R_t)``."""
+        # (a new, exact-size buffer: the old one, larger, is freed here)
+        self.off, self.nbr = compact_csr(self.off, self.nbr, self.pos, self.length,
+                                         self.inv_length, radius)
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """``(si, sj)``: each pair once (int32, ``si < sj``)."""
