@@ -715,10 +715,11 @@ def pairs_from_csr(off: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 @nb.njit(cache=True, parallel=True, fastmath={"nsz"})
-def _csr_keep(off, nbr, pos, length, inv_length, R, kept, nt):
-    """Compact each slot's list inside its own range (threads take contiguous slot ranges);
-    ``kept[s]`` its new length. The tests of a list go to a buffer (a loop that vectorises),
-    then the list is compacted without branches."""
+def _csr_keep(off, nbr, pos, length, inv_length, R, kept, ends, nt):
+    """Compact the lists of each thread's contiguous slot range to the front of that range, in
+    place (a list's entries only move down); ``kept[s]`` is slot ``s``'s new length and
+    ``ends[th]`` where thread ``th``'s kept entries end. The tests of a list go to a buffer (a
+    loop that vectorises), then the list is compacted without branches."""
     n = off.size - 1
     most = 0
     for s in range(n):
@@ -726,7 +727,9 @@ def _csr_keep(off, nbr, pos, length, inv_length, R, kept, nt):
     chunk = (n + nt - 1) // nt
     for th in nb.prange(nt):
         buf = np.empty(most, dtype=np.uint8)
-        for s in range(min(th * chunk, n), min((th + 1) * chunk, n)):
+        s0 = min(th * chunk, n)
+        w = off[s0]
+        for s in range(s0, min((th + 1) * chunk, n)):
             xs = pos[s, 0]
             ys = pos[s, 1]
             zs = pos[s, 2]
@@ -744,36 +747,42 @@ def _csr_keep(off, nbr, pos, length, inv_length, R, kept, nt):
                 dz -= length[2] * np.floor(dz * inv_length[2] + 0.5)
                 Rm = max(Rs, R[t])
                 buf[j] = dx * dx + dy * dy + dz * dz < Rm * Rm
-            w = k0
+            w0 = w
             for j in range(m):
                 nbr[w] = nbr[k0 + j]  # written always, kept if inside (w <= k0 + j: in place)
                 w += buf[j]
-            kept[s] = w - k0
+            kept[s] = w - w0
+        ends[th] = w
 
 
-@nb.njit(cache=True, parallel=True)
-def _csr_moved(off, nbr, kept, new_off):
-    """The first ``kept[s]`` entries of each list, packed at ``new_off`` (in parallel)."""
-    out = np.empty(new_off[-1], dtype=np.uint32)
-    for s in nb.prange(kept.size):
-        a = off[s]
-        b = new_off[s]
-        for k in range(kept[s]):
-            out[b + k] = nbr[a + k]
-    return out
+@nb.njit(cache=True)
+def _csr_join(off, nbr, ends, new_off, nt):
+    """Move each thread range's kept block (after :func:`_csr_keep`) down to its final place."""
+    n = off.size - 1
+    chunk = (n + nt - 1) // nt
+    for th in range(1, nt):
+        s0 = min(th * chunk, n)
+        src = off[s0]
+        dst = new_off[s0]
+        for k in range(ends[th] - src):  # (dst <= src: a forward copy is safe)
+            nbr[dst + k] = nbr[src + k]
 
 
 def compact_csr(off: np.ndarray, nbr: np.ndarray, pos: np.ndarray, length: np.ndarray,
                 inv_length: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The lists ``(off, nbr)`` of the neighbours within ``max(R_s, R_t)`` (order kept): new
-    arrays of the size kept (``nbr`` is overwritten). ``pos`` is ``(N, 3)``, ``length`` and
+    """The lists ``(off, nbr)`` of the neighbours within ``max(R_s, R_t)`` (order kept):
+    ``nbr`` is compacted in place (the lists are its first ``off[-1]`` entries, in parallel
+    per thread range, then one forward move per range); ``off`` is new. ``pos`` is ``(N, 3)``, ``length`` and
     ``inv_length`` as in :class:`NeighbourLists`."""
+    nt = n_threads()
     kept = np.empty(off.size - 1, dtype=np.int64)
+    ends = np.zeros(nt, dtype=np.int64)
     _csr_keep(off, nbr, pos, length, inv_length, np.ascontiguousarray(radius, dtype=np.float64),
-              kept, n_threads())
+              kept, ends, nt)
     new_off = np.zeros(off.size, dtype=np.int64)
     np.cumsum(kept, out=new_off[1:])
-    return new_off, _csr_moved(off, nbr, kept, new_off)
+    _csr_join(off, nbr, ends, new_off, nt)
+    return new_off, nbr
 
 
 @dataclass
@@ -809,9 +818,15 @@ class NeighbourLists:
 
     def compact(self, domain: Domain, radius: np.ndarray) -> None:
         """Keep the neighbours within ``max(R_s, R_t)``."""
-        # (a new, exact-size buffer: the old one, larger, is freed here)
-        self.off, self.nbr = compact_csr(self.off, self.nbr, self.pos, self.length,
-                                         self.inv_length, radius)
+        self.off, nbr = compact_csr(self.off, self.nbr, self.pos, self.length, self.inv_length,
+                                    radius)
+        self.nbr = None
+        m = int(self.off[-1])
+        try:  # shrink in place (the memory of the tail goes back) when nothing else refers to it
+            nbr.resize(m)
+        except ValueError:
+            nbr = nbr[:m]
+        self.nbr = nbr
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """``(si, sj)``: each pair once (int32, ``si < sj``)."""
