@@ -297,8 +297,10 @@ class NewtonianFormulation:
         out_s = np.zeros((n, 6))
         _force_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
                                        lists.inv_length, props, par, out_s, n_threads())
+        del props  # (peak memory: the rates below are built without the table)
         out = np.empty_like(out_s)
         out[o] = out_s
+        del out_s
         acc = out[:, :d] / masses[:, None]
         dy = out[:, 3]
         du = Q * dy / masses  # SPEC §5: m du/dt = Q dy/dt
