@@ -341,7 +341,12 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
     for c in range(ncells):
         maxrow = max(maxrow, start[c + 1] - start[c])
     maxrow = 3 * maxrow + _PAD
-    Rmax = np.sqrt(sR2.max()) * (1.0 + 1e-12) if n else 0.0  # (a margin for rounding)
+    # the axis-0 window: max(R) with margins for the rounding of x_s - shift - x_t
+    xabs = 0.0
+    for s in range(n):
+        xabs = max(xabs, abs(x[s]))
+    Rmax = np.sqrt(sR2.max()) * (1.0 + _CELL_MARGIN) + 8.0 * np.finfo(np.float64).eps * (
+        xabs + abs(length[0])) if n else 0.0
     chunk = (ncells + nt - 1) // nt
     for th in nb.prange(nt):
         c0 = min(th * chunk, ncells)
@@ -430,6 +435,12 @@ def _exclusive_cumsum(counts):
     return off
 
 
+_CELL_MARGIN = 1e-7
+"""Relative margin of the cell size and of the list search's axis-0 window over ``max(R)``: far
+above the rounding of the binning (``eps`` times the cells per axis), far below anything a
+search pays for."""
+
+
 @nb.njit(cache=True)
 def _bounds(pos):
     """Per-axis minimum and maximum of ``(N, d)`` positions (one pass; N >= 1)."""
@@ -448,6 +459,9 @@ def _cells(domain: Domain, pos: np.ndarray, cs: float) -> tuple[np.ndarray, np.n
     width (d,), cell (N,))``."""
     n = pos.shape[0]
     per = domain.periodic
+    # (a relative margin: extent / ncell and the binning round, and the searches rely on
+    # cells at least cs wide)
+    cs *= 1.0 + _CELL_MARGIN
     lower = domain.lower.copy()
     extent = domain.length.copy()
     if not per.all():  # open axes span the particles
