@@ -169,3 +169,18 @@ def test_neighbour_lists_in_cell_order(d, periodic, threads):
     ref = brute_force_pairs(dom, x, R)
     assert set(entries) == ref | {(j, i) for i, j in ref}
     assert np.array_equal(serial.off, lists.off) and np.array_equal(serial.nbr, lists.nbr)
+
+
+def test_neighbour_lists_are_symmetric_at_ties_across_a_periodic_boundary():
+    """A lattice with the radius an exact multiple of the spacing: pairs at r = R to rounding,
+    some across the periodic boundary. Each pair is in both lists or in neither (each side's
+    separation rounds alike)."""
+    from varsph.neighbours import neighbour_lists
+
+    for d, n, R in ((1, 10, 0.3), (2, 12, 1.0 / 3.0), (3, 6, 1.0 / 3.0)):
+        side = (np.arange(n) / n,) * d
+        x = np.stack([g.ravel() for g in np.meshgrid(*side, indexing="ij")], axis=1)
+        dom = Domain(d, box=[1.0] * d, periodic=True)
+        off, nbr = neighbour_lists(dom, x, np.full(x.shape[0], R))
+        entries = {(s, int(t)) for s in range(x.shape[0]) for t in nbr[off[s]:off[s + 1]]}
+        assert entries == {(t, s) for s, t in entries}

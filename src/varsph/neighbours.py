@@ -378,10 +378,14 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
                 w = off[a]
                 safe = fill and (s >= last or not ident)
                 cnt = 0
+                x0 = x[s]
+                y0 = y[s]
+                z0 = z[s]
                 for g in range(m):
-                    xs = x[s] - seg[g, 2]
-                    ys = y[s] - seg[g, 3]
-                    zs = z[s] - seg[g, 4]
+                    shx = seg[g, 2]
+                    shy = seg[g, 3]
+                    shz = seg[g, 4]
+                    xs = x0 - shx
                     # the candidates with |x_t - x_s| <= R_max: a row range is sorted by x and
                     # a cell's slots come by x, so both ends only move forward
                     end = np.uint64(seg[g, 1])
@@ -397,27 +401,27 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
                     if not fill:
                         for j in range(lnp):
                             t = lo + j
-                            dx = xs - x[t]
-                            dy = ys - y[t]
-                            dz = zs - z[t]
+                            dx = (x0 - x[t]) - shx  # ((s, t) and (t, s) round alike)
+                            dy = (y0 - y[t]) - shy
+                            dz = (z0 - z[t]) - shz
                             cnt += ((dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us)
                                     & (j < ln))
                         continue
                     if safe:
                         for j in range(ln):
                             t = lo + j
-                            dx = xs - x[t]
-                            dy = ys - y[t]
-                            dz = zs - z[t]
+                            dx = (x0 - x[t]) - shx  # ((s, t) and (t, s) round alike)
+                            dy = (y0 - y[t]) - shy
+                            dz = (z0 - z[t]) - shz
                             if (dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us):
                                 nbr[w] = order[t]
                                 w += 1
                         continue
                     for j in range(lnp):
                         t = lo + j
-                        dx = xs - x[t]
-                        dy = ys - y[t]
-                        dz = zs - z[t]
+                        dx = (x0 - x[t]) - shx  # ((s, t) and (t, s) round alike)
+                        dy = (y0 - y[t]) - shy
+                        dz = (z0 - z[t]) - shz
                         buf[j] = (dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us)
                     for j in range(ln):
                         nbr[w] = lo + j
