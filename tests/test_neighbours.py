@@ -12,9 +12,6 @@ from varsph.errors import StateError
 from varsph.neighbours import (
     NeighbourLists,
     brute_force_pairs,
-    compact_pairs,
-    filter_pairs,
-    filter_pairs_inplace,
     find_pairs,
 )
 
@@ -49,21 +46,6 @@ def test_pairs_equal_brute_force(case):
     assert all(i < j for i, j in found)
     assert len(set(found)) == len(found)  # each pair once
     assert set(found) == brute_force_pairs(domain, x, R)
-
-
-@settings(max_examples=40, deadline=None)
-@given(point_sets(), st.floats(0.2, 1.0))
-def test_filter_pairs_matches_fresh_search(case, shrink):
-    domain, x, R = case
-    pi, pj = find_pairs(domain, x, R)
-    fi, fj = filter_pairs(domain, x, pi, pj, R * shrink)
-    assert set(zip(fi.tolist(), fj.tolist(), strict=True)) == brute_force_pairs(domain, x, R * shrink)
-    gi, gj = filter_pairs_inplace(domain, x, pi.copy(), pj.copy(), R * shrink)
-    assert np.array_equal(gi, fi) and np.array_equal(gj, fj)  # same pairs, same order
-    r = np.linalg.norm(domain.displacement(x[pi], x[pj]), axis=1) if pi.size else np.empty(0)
-    keep = (r < np.maximum(R[pi], R[pj]) * shrink).astype(np.uint8)
-    ci, cj = compact_pairs(pi.copy(), pj.copy(), keep)
-    assert set(zip(ci.tolist(), cj.tolist(), strict=True)) == set(zip(fi.tolist(), fj.tolist(), strict=True))
 
 
 def test_radius_above_half_box_is_rejected():

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .domain import Domain, min_image
+from .domain import Domain
 from .errors import StateError
 from .threads import n_threads
 
@@ -603,70 +603,6 @@ def spatial_order(domain: Domain, positions: np.ndarray, cell_size: float) -> np
     return _sort_cells(cell, int(np.prod(ncell3)), pos[:, 0])[1]
 
 
-@nb.njit(cache=True, parallel=True)
-def _within(pi, pj, pos, length, periodic, R):
-    m = pi.size
-    keep = np.empty(m, dtype=np.bool_)
-    for p in nb.prange(m):
-        dx = np.empty(pos.shape[1])
-        r = min_image(pos, pi[p], pj[p], length, periodic, dx)
-        keep[p] = r < max(R[pi[p]], R[pj[p]])
-    return keep
-
-
-def filter_pairs(domain: Domain, positions: np.ndarray, pi: np.ndarray, pj: np.ndarray,
-                 radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The subset of the pairs ``(pi, pj)`` with ``r < max(R_i, R_j)`` for the new radii ``R``."""
-    length = np.where(domain.periodic, domain.length, 1.0)
-    keep = _within(pi, pj, np.ascontiguousarray(positions), length, domain.periodic_int,
-                   np.ascontiguousarray(radius, dtype=np.float64))
-    return pi[keep], pj[keep]
-
-
-@nb.njit(cache=True)
-def _compact(pi, pj, pos, length, periodic, R):
-    n_keep = 0
-    dx = np.empty(pos.shape[1])
-    for p in range(pi.size):
-        i = pi[p]
-        j = pj[p]
-        r = min_image(pos, i, j, length, periodic, dx)
-        if r < max(R[i], R[j]):
-            pi[n_keep] = i
-            pj[n_keep] = j
-            n_keep += 1
-    return n_keep
-
-
-@nb.njit(cache=True)
-def _compact_mask(pi, pj, keep):
-    n_keep = 0
-    for p in range(pi.size):
-        if keep[p]:
-            pi[n_keep] = pi[p]
-            pj[n_keep] = pj[p]
-            n_keep += 1
-    return n_keep
-
-
-def compact_pairs(pi: np.ndarray, pj: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Move the pairs with ``keep`` set to the front of ``pi``/``pj`` (order kept) and return
-    views of that prefix (``pi``, ``pj`` are overwritten; no new pair arrays)."""
-    k = _compact_mask(pi, pj, keep)
-    return pi[:k], pj[:k]
-
-
-def filter_pairs_inplace(domain: Domain, positions: np.ndarray, pi: np.ndarray, pj: np.ndarray,
-                         radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Like :func:`filter_pairs`, but moves the kept pairs to the front of ``pi``/``pj`` (order
-    kept) and returns views of that prefix: no new pair arrays (the memory of the candidates is
-    reused). ``pi`` and ``pj`` are overwritten."""
-    length = np.where(domain.periodic, domain.length, 1.0)
-    k = _compact(pi, pj, np.ascontiguousarray(positions), length, domain.periodic_int,
-                 np.ascontiguousarray(radius, dtype=np.float64))
-    return pi[:k], pj[:k]
-
-
 def brute_force_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray) -> set[tuple[int, int]]:
     """Reference O(N^2) pair set (for tests and small N only)."""
     pos = np.asarray(positions, dtype=np.float64)
@@ -677,7 +613,6 @@ def brute_force_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray)
     R = np.asarray(radius)
     sel = r < np.maximum(R[i], R[j])
     return set(zip(i[sel].tolist(), j[sel].tolist(), strict=True))
-
 
 
 @nb.njit(cache=True)
@@ -699,13 +634,6 @@ def _csr(si, sj, n):
         nbr[fill[b]] = a
         fill[b] += 1
     return off, nbr
-
-
-def csr_from_pairs(si: np.ndarray, sj: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The neighbour lists of ``n`` particles from a pair list (each pair once): slot ``s``'s
-    neighbours are ``nbr[off[s]:off[s + 1]]`` (``off`` int64 ``(n + 1,)``, ``nbr`` uint32, each
-    pair in both lists). Unsigned entries let the gather loops over them vectorise."""
-    return _csr(si, sj, int(n))
 
 
 @nb.njit(cache=True)
