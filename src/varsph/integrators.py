@@ -71,6 +71,10 @@ class Leapfrog:
     and ``alpha``; drift; evaluate the rates at the predicted ``v* = v^n + dt a^n`` (and likewise
     for the thermal variable and ``alpha``); close with the second half-kick. The rates of the
     predicted state start the next step, so each step costs one evaluation.
+
+    A step replaces the state's arrays and never writes into them (so
+    :meth:`~varsph.state.State.shallow_copy` is a rollback point), and it drops its reference to
+    the rates it started from once they are used (peak memory).
     """
 
     name = "leapfrog"
@@ -88,8 +92,9 @@ class Leapfrog:
     @staticmethod
     def _drift(sim: Simulation, dt: float, velocities: np.ndarray, div_v: np.ndarray) -> None:
         s = sim.state
-        s.positions += dt * velocities
-        sim.domain.wrap(s.positions)
+        positions = s.positions + dt * velocities
+        sim.domain.wrap(positions)
+        s.positions = positions
         s.time += dt
         s.step += 1
         # Starting guess of the next H solve: H ~ rho^(-1/d), so d ln H / dt = div v / d.
@@ -99,11 +104,12 @@ class Leapfrog:
     def _symplectic(self, sim: Simulation, dt: float) -> None:
         s = sim.state
         r0 = sim._rates_for_step()
-        s.velocities += 0.5 * dt * r0.acceleration
+        s.velocities = s.velocities + 0.5 * dt * r0.acceleration
         self._drift(sim, dt, s.velocities, r0.div_v)
+        del r0
         sim._set_step_rates(None)
         r1 = sim._evaluate()
-        s.velocities += 0.5 * dt * r1.acceleration
+        s.velocities = s.velocities + 0.5 * dt * r1.acceleration
         # The accelerations depend on positions only and stay valid for the next step.
         sim._set_step_rates(r1, "stale_velocities")
 
@@ -121,6 +127,7 @@ class Leapfrog:
             a_pred = diss.clip(s.alpha + dt * r0.dalpha_dt)
         sim._check_thermal(th_pred, "predicted ")
         self._drift(sim, dt, v_half, r0.div_v)
+        del r0  # (used up: free its arrays before the evaluation)
         sim._set_step_rates(None)
         r1 = sim._evaluate(velocities=v_pred, thermal=th_pred, alpha=a_pred)
         s.velocities = v_half + 0.5 * dt * r1.acceleration

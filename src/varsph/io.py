@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import h5py
 import numpy as np
 
 from .errors import StateError
@@ -40,6 +39,7 @@ def write_snapshot(path: str | Path, sim: Simulation, restart: dict[str, Any] | 
     ``alpha``, the snapshot schedule and the diagnostics reference, which with the particle
     data determine the continuation exactly (:func:`read_restart`).
     """
+    import h5py  # (imported when used)
     path = Path(path)
     s = sim.state
     d = sim.domain.dimension
@@ -112,6 +112,8 @@ def read_restart(path: str | Path) -> dict[str, Any]:
     the ``Restart`` arrays). Raises :class:`StateError` when the file is not a varsph restart
     point (no ``Restart`` group) and :class:`ConfigError` when it cannot be read.
     """
+    import h5py  # (imported when used)
+
     from .errors import ConfigError
 
     path = Path(path)
@@ -178,6 +180,7 @@ class Snapshot:
 
 def load(path: str | Path) -> Snapshot:
     """Read a snapshot written by varsph. Vectors are returned as ``(N, d)``."""
+    import h5py  # (imported when used)
     path = Path(path)
     with h5py.File(path, "r") as f:
         h = f["Header"].attrs

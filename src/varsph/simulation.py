@@ -242,19 +242,22 @@ class Simulation:
         """Advance one step of ``dt`` (default :meth:`timestep`) and return the step taken."""
         if dt is None:
             dt = self.timestep()
-        saved, step_rates, kind = self.state.copy(), self._step, self._step_kind
-        if step_rates is not None:
-            # the step builds its own lists: free the last ones first (peak memory; they are
-            # rebuilt on demand should these rates be needed again)
-            step_rates.smoothing.release_lists(self.domain)
+        # the integrator replaces the state's arrays, never writes into them: sharing them is a
+        # rollback point
+        saved = self.state.shallow_copy()
+        if self._step is not None:
+            # the step builds its own lists: free the last ones first (peak memory)
+            self._step.smoothing.release_lists(self.domain)
         try:
             with threads_for(self.state.n):
                 self.integrator.step(self, float(dt))
             self._check_finite()
         except Exception:
-            # leave the state as it was before the failed step (no half-updated arrays)
+            # leave the state as it was before the failed step (no half-updated arrays); the
+            # step has dropped the rates it started from (peak memory): they are evaluated
+            # again when needed
             self.state = saved
-            self._step, self._step_kind = step_rates, kind
+            self._set_step_rates(None)
             raise
         return float(dt)
 

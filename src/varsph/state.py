@@ -46,6 +46,11 @@ class State:
             alpha=None if self.alpha is None else self.alpha.copy(),
         )
 
+    def shallow_copy(self) -> State:
+        """A copy that shares the arrays: a rollback point for code that replaces the state's
+        arrays instead of writing into them (as the Newtonian integrators do)."""
+        return replace(self)
+
     def validate(self, domain: Domain, thermal_name: str = "thermal variable") -> None:
         """Raise :class:`StateError` naming the first bad particle and value."""
         validate_arrays(domain, self.positions, self.velocities, self.masses, self.thermal,

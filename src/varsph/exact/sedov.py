@@ -55,7 +55,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import integrate
 
 from ..errors import ConfigError
 from ._common import real as _real
@@ -238,6 +237,7 @@ class _Sedov:
 
     def energy_integral(self) -> float:
         """``I = int_0^1 (g lambda^2 F^2 / 2 + h/(gamma-1)) lambda^(d-1) dlambda``."""
+        from scipy import integrate  # (imported when used: scipy is heavy)
         g, d = self.gamma, self.d
         if self.case == "singular":
             a = d * self.Fs / (1.0 - self.Fs)

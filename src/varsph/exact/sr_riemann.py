@@ -49,8 +49,6 @@ from typing import Any
 import numpy as np
 from numpy.polynomial import chebyshev as _cheb
 from numpy.typing import ArrayLike, NDArray
-from scipy.fft import dct
-from scipy.optimize import brentq
 
 from ..errors import ConfigError, ConvergenceError
 from ._common import real as _real
@@ -135,6 +133,7 @@ class _Side:
         kind by a type-II DCT (stable at any degree); the degree is doubled until the last four
         coefficients are below 1e-15 of the largest.
         """
+        from scipy.fft import dct  # (imported when used: scipy is heavy)
         for n in _CHEB_DEGREES:
             xk = np.cos(np.pi * (np.arange(n) + 0.5) / n)
             c = dct(self._psi_m1(0.5 * self.u * (xk + 1.0)), type=2) / n
@@ -266,6 +265,7 @@ def _solve(L: _Side, R: _Side) -> float:
     geometrically downwards, which reach near-vacuum roots far below the double range) and then
     found by Brent's method.
     """
+    from scipy.optimize import brentq  # (imported when used: scipy is heavy)
 
     def f(lnp: float) -> float:
         return L.vx_behind(lnp) - R.vx_behind(lnp)

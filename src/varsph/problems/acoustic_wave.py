@@ -12,7 +12,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.optimize import curve_fit
 
 from ..errors import ConfigError
 from ..simulation import Simulation
@@ -110,6 +109,7 @@ def fit_wave_speed(sim: Simulation, t_end: float, c_guess: float) -> float:
     """Run ``sim`` (any regime; it needs ``sim.reference_positions``) to ``t_end``, recording the
     mode amplitude every step, and return ``omega / k`` of a least-squares fit of
     ``a cos(omega t + phi)`` started from the frequency of ``c_guess``."""
+    from scipy.optimize import curve_fit  # (imported when used: scipy is heavy)
     times = [sim.state.time]
     amps = [mode_amplitude(sim)]
 
