@@ -26,6 +26,7 @@ from .eos import IdealGas
 from .errors import ConfigError, StateError
 from .kernels import NORM, Kernel, kernel_F, w_dwq_iq
 from .loops import FAST, TERM_SIG, float_bits, gather_with, put_columns
+from .memory import release_free_memory
 from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
 from .smoothing import Smoothing, check_settings, fixed_smoothing, solve_smoothing_length
@@ -267,6 +268,7 @@ class NewtonianFormulation:
         """
         d = self.dimension
         n = masses.size
+        release_free_memory(n)  # (peak memory: before the H solve's lists)
         if x is None:
             if self.thermal == "entropy":
                 x, z = self.weights(masses, thermal, None)
@@ -285,6 +287,7 @@ class NewtonianFormulation:
         # the pair pass gathers over the smoothing's neighbour lists (sorted frame, local memory)
         lists = _lists_of(domain, positions, sm)
         o = sm.order
+        release_free_memory(n)  # (peak memory: before the table)
         props = np.zeros((n, _GROWS))  # (the sorted frame: slot s is particle o[s])
         for k, col in ((_GM, masses), (_GX, x), (_GZ, z), (_GPSI, sm.psi), (_GQ, Q), (_GH, sm.H),
                        (_GRHO, rho), (_GC, c), (_GP, P), (_GU, u), (_GV, velocities)):
