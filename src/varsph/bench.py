@@ -3,7 +3,10 @@
 A 3-D periodic box on a perturbed cubic lattice (about 57 neighbours with M4 and eta = 2.4), ideal
 gas at rest with small random velocities, artificial viscosity and conductivity with the switch.
 Each record times ``repeats`` steps after a warm-up step: smoothing-length solve with the pair
-search, density/EOS, force with dissipation, time step and integrator update.
+search, density/EOS, force with dissipation, time step and integrator update. The thread counts
+of one size run on one box and take turns step by step, so that their ratio is measured under
+the same machine load. ``peak_rss_bytes`` is the process's peak so far (sizes run in the
+order given; give the largest last, or alone).
 
 Mode ``"equal"`` is the equal-work comparison with other codes (``benchmarks/pysph_compare.py``):
 fixed ``H``, one neighbour search (cell grid), one density pass and one force pass (ideal gas with Monaghan
@@ -111,15 +114,27 @@ def _versions() -> dict[str, str]:
 def bench_step(n: int, threads: int, repeats: int = 5, seed: int = 0, mode: str = "full",
                shuffle: bool = False) -> dict[str, Any]:
     """Time ``repeats`` steps (``mode="full"``) or evaluations (``"equal"``) of an ``n``-particle box."""
+    return bench_steps(n, [threads], repeats, seed, mode, shuffle)[0]
+
+
+def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mode: str = "full",
+                shuffle: bool = False) -> list[dict[str, Any]]:
+    """One record per thread count in ``threads``, all timed on one ``n``-particle box.
+
+    The thread counts take turns step by step (round robin), so a slow phase of a shared machine
+    hits them alike and their ratio is measured on equal terms. Each count gets a warm-up step
+    first. Steps at different thread counts differ only at rounding level.
+    """
     from . import Simulation
     from .threads import set_threads
 
     if mode not in ("full", "equal"):
         raise ValueError(f"mode must be 'full' or 'equal', got {mode!r}")
+    threads = [int(t) for t in threads]
     repeats = max(1, int(repeats))
-    set_threads(threads)
     pos, vel, N = make_box(n, seed, shuffle)
     t0 = time.perf_counter()
+    set_threads(threads[0])
     if mode == "full":
         sim = Simulation.from_arrays(pos, vel, 1.0 / N, 1.5, dimension=3, box=np.ones(3),
                                      periodic=True, dissipation=True)
@@ -132,42 +147,53 @@ def bench_step(n: int, threads: int, repeats: int = 5, seed: int = 0, mode: str 
 
         def work():
             sim._evaluate()
-    work()  # warm-up (and compilation on a first start)
-    setup = time.perf_counter() - t0
-    times = []
-    phases: list[dict[str, float]] = []
+    del pos, vel
+    setup = {}
+    for t in threads:
+        set_threads(t)
+        work()  # warm-up (and compilation on a first start)
+        setup[t] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+    times: dict[int, list[float]] = {t: [] for t in threads}
+    phases: dict[int, list[dict[str, float]]] = {t: [] for t in threads}
     for _ in range(repeats):
-        acc: dict[str, float] = {}
-        with _phase_timers(acc):
-            t = time.perf_counter()
-            work()
-            dt = time.perf_counter() - t
-        times.append(dt)
-        acc["other"] = max(0.0, dt - sum(acc.values()))
-        phases.append(acc)
+        for t in threads:
+            set_threads(t)
+            acc: dict[str, float] = {}
+            with _phase_timers(acc):
+                start = time.perf_counter()
+                work()
+                dt = time.perf_counter() - start
+            times[t].append(dt)
+            acc["other"] = max(0.0, dt - sum(acc.values()))
+            phases[t].append(acc)
     rss = _peak_rss_bytes()
     pairs = sim._rates_for_step().smoothing.lists.n_pairs
-    med = float(np.median(times))
-    return {
-        "n": N,
-        "threads": int(threads),
-        "mode": mode,
-        "shuffled": bool(shuffle),
-        "repeats": repeats,
-        "step_median_s": med,
-        "step_min_s": float(np.min(times)),
-        "step_times_s": [float(t) for t in times],
-        "particle_updates_per_s": N / med,
-        "particle_updates_per_s_best": N / float(np.min(times)),
-        "pairs_per_s": pairs / med,
-        "pairs": pairs,
-        "neighbours_per_particle": 2.0 * pairs / N,
-        "peak_rss_bytes": rss,
-        "peak_rss_bytes_per_particle": rss / N,
-        "setup_and_first_step_s": setup,
-        "phases": {p: float(np.median([ph.get(p, 0.0) for ph in phases])) for p in PHASES},
-        "versions": _versions(),
-    }
+    records = []
+    for t in threads:
+        med = float(np.median(times[t]))
+        records.append({
+            "n": N,
+            "threads": t,
+            "mode": mode,
+            "shuffled": bool(shuffle),
+            "repeats": repeats,
+            "interleaved_with": [u for u in threads if u != t],
+            "step_median_s": med,
+            "step_min_s": float(np.min(times[t])),
+            "step_times_s": [float(x) for x in times[t]],
+            "particle_updates_per_s": N / med,
+            "particle_updates_per_s_best": N / float(np.min(times[t])),
+            "pairs_per_s": pairs / med,
+            "pairs": pairs,
+            "neighbours_per_particle": 2.0 * pairs / N,
+            "peak_rss_bytes": rss,
+            "peak_rss_bytes_per_particle": rss / N,
+            "setup_and_first_step_s": setup[t],
+            "phases": {p: float(np.median([ph.get(p, 0.0) for ph in phases[t]])) for p in PHASES},
+            "versions": _versions(),
+        })
+    return records
 
 
 _START_SCRIPT = """
@@ -215,8 +241,8 @@ def run_bench(sizes: list[int], threads: list[int], repeats: int = 5,
     say(f"{'N':>9} {'thr':>3} {'med [s]':>8} {'min [s]':>8} {'updates/s':>10} {'pairs/s':>10} "
         f"{'B/part':>7}  " + " ".join(f"{p:>9}" for p in PHASES))
     for n in sizes:
-        for t in threads:
-            r = bench_step(n, t, repeats=repeats, mode=mode, shuffle=shuffle)
+        for r in bench_steps(n, threads, repeats=repeats, mode=mode, shuffle=shuffle):
+            t = r["threads"]
             if starts is not None:
                 r["start_times"] = starts
             records.append(r)
