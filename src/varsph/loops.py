@@ -202,16 +202,35 @@ def float_bits(typingctx, x):
 
 
 @nb.njit(cache=True, parallel=True)
-def _put_columns(table, k, values, order):
+def _put_table(table, order, scalars, ks, vectors, kv):
     for s in nb.prange(order.size):
         i = order[s]
-        for c in range(values.shape[1]):
-            table[s, k + c] = values[i, c]
+        for c in range(len(scalars)):
+            table[s, ks[c]] = scalars[c][i]
+        for c in range(len(vectors)):
+            v = vectors[c]
+            for m in range(v.shape[1]):
+                table[s, kv[c] + m] = v[i, m]
 
 
-def put_columns(table: np.ndarray, k: int, values: np.ndarray, order: np.ndarray) -> None:
-    """``table[s, k:k + m] = values[order[s]]`` for ``(N,)`` (``m = 1``) or ``(N, m)``
-    ``values``: a per-particle column of a gather pass's table, in the sorted frame, written in
-    one compiled pass (no temporary arrays)."""
-    v = np.asarray(values, dtype=np.float64)
-    _put_columns(table, int(k), v.reshape(v.shape[0], -1), order)
+def put_table(table: np.ndarray, columns: list[tuple[int, np.ndarray]], order: np.ndarray) -> None:
+    """``table[s, k:k + m] = values[order[s]]`` for each ``(k, values)`` of ``columns``, with
+    ``(N,)`` (``m = 1``) or ``(N, m)`` ``values``: the per-particle columns of a gather pass's
+    table, in the sorted frame, written row by row in one compiled pass (each row of ``table``
+    is written once, and no temporary arrays are made for contiguous float64 inputs)."""
+    scalars, ks, vectors, kv = [], [], [], []
+    for k, values in columns:
+        v = np.ascontiguousarray(values, dtype=np.float64)
+        if v.ndim == 1:
+            scalars.append(v)
+            ks.append(int(k))
+        else:
+            vectors.append(v.reshape(v.shape[0], -1))
+            kv.append(int(k))
+    # (empty groups get a placeholder with no columns: the compiled loop skips it)
+    if not scalars:
+        scalars, ks = [np.empty(0)], [0]
+    if not vectors:
+        vectors, kv = [np.empty((0, 0))], [0]
+    _put_table(table, order, tuple(scalars), np.array(ks, dtype=np.int64), tuple(vectors),
+               np.array(kv, dtype=np.int64))

@@ -25,7 +25,7 @@ from .domain import Domain
 from .eos import IdealGas
 from .errors import ConfigError, StateError
 from .kernels import NORM, Kernel, kernel_F, w_dwq_iq
-from .loops import FAST, TERM_SIG, float_bits, gather_with, put_columns
+from .loops import FAST, TERM_SIG, float_bits, gather_with, put_table
 from .memory import release_free_memory
 from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
@@ -289,11 +289,11 @@ class NewtonianFormulation:
         o = sm.order
         release_free_memory(n)  # (peak memory: before the table)
         props = np.zeros((n, _GROWS))  # (the sorted frame: slot s is particle o[s])
-        for k, col in ((_GM, masses), (_GX, x), (_GZ, z), (_GPSI, sm.psi), (_GQ, Q), (_GH, sm.H),
-                       (_GRHO, rho), (_GC, c), (_GP, P), (_GU, u), (_GV, velocities)):
-            put_columns(props, k, col, o)
+        columns = [(_GM, masses), (_GX, x), (_GZ, z), (_GPSI, sm.psi), (_GQ, Q), (_GH, sm.H),
+                   (_GRHO, rho), (_GC, c), (_GP, P), (_GU, u), (_GV, velocities)]
         if diss is not None:
-            put_columns(props, _GALPHA, alpha, o)
+            columns.append((_GALPHA, alpha))
+        put_table(props, columns, o)
         props[:, _GIH] = 1.0 / props[:, _GH]
         props[:, _GCF] = NORM[self.kernel.id, d - 1] * props[:, _GIH] ** (d + 2)
         par = np.array([0.0 if diss is None else diss.alpha_u])
@@ -334,8 +334,7 @@ class NewtonianFormulation:
         o = rates.smoothing.order
         n = velocities.shape[0]
         props = np.zeros((n, 5))
-        for k, col in ((0, rates.sound_speed), (1, rates.smoothing_length), (2, velocities)):
-            put_columns(props, k, col, o)
+        put_table(props, [(0, rates.sound_speed), (1, rates.smoothing_length), (2, velocities)], o)
         out_s = np.zeros((n, 1))
         _signal_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
                                         lists.inv_length, props, np.zeros(1),
