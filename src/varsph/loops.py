@@ -234,3 +234,44 @@ def put_table(table: np.ndarray, columns: list[tuple[int, np.ndarray]], order: n
         vectors, kv = [np.empty((0, 0))], [0]
     _put_table(table, order, tuple(scalars), np.array(ks, dtype=np.int64), tuple(vectors),
                np.array(kv, dtype=np.int64))
+
+
+@nb.njit(cache=True, parallel=True)
+def _take_rows(a, order, out):
+    for s in nb.prange(order.size):
+        i = order[s]
+        for c in range(a.shape[1]):
+            out[s, c] = a[i, c]
+
+
+@nb.njit(cache=True, parallel=True)
+def _scatter_rows(a, order, out):
+    for s in nb.prange(order.size):
+        i = order[s]
+        for c in range(a.shape[1]):
+            out[i, c] = a[s, c]
+
+
+def take_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """``a[order]`` along the first axis, as a new contiguous array (a float64 ``a``, ``(N,)``
+    or ``(N, m)``, in one parallel compiled pass; other dtypes through numpy)."""
+    a = np.asarray(a)
+    if a.dtype != np.float64 or a.ndim > 2:
+        return np.ascontiguousarray(np.take(a, order, axis=0))
+    out = np.empty((order.size,) + a.shape[1:])
+    _take_rows(a.reshape(a.shape[0], -1), order, out.reshape(order.size, -1))
+    return out
+
+
+def scatter_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """The array ``out`` with ``out[order] = a`` (``order`` a permutation; the inverse of
+    :func:`take_rows`; a float64 ``a`` in one parallel compiled pass)."""
+    a = np.asarray(a)
+    if a.dtype != np.float64 or a.ndim > 2:
+        out = np.empty_like(a)
+        out[order] = a
+        return out
+    out = np.empty(a.shape)
+    _scatter_rows(np.ascontiguousarray(a).reshape(a.shape[0], -1), order,
+                  out.reshape(a.shape[0], -1))
+    return out

@@ -25,7 +25,7 @@ from .domain import Domain
 from .eos import IdealGas
 from .errors import ConfigError, StateError
 from .kernels import NORM, Kernel, kernel_F, w_dwq_iq
-from .loops import FAST, TERM_SIG, float_bits, gather_with, put_table
+from .loops import FAST, TERM_SIG, float_bits, gather_with, put_table, scatter_rows, take_rows
 from .memory import release_free_memory
 from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
@@ -145,7 +145,7 @@ def _lists_of(domain: Domain, positions: np.ndarray, sm: Smoothing) -> Neighbour
     """The neighbour lists of the smoothing's frame (built when its sums came from a pair list)."""
     if sm.neighbour_lists() is None:
         o = sm.order
-        sm.lists = NeighbourLists.build(domain, positions[o], sm.H[o])
+        sm.lists = NeighbourLists.build(domain, take_rows(positions, o), take_rows(sm.H, o))
     return sm.lists
 
 
@@ -289,20 +289,23 @@ class NewtonianFormulation:
         o = sm.order
         release_free_memory(n)  # (peak memory: before the table)
         props = np.zeros((n, _GROWS))  # (the sorted frame: slot s is particle o[s])
+        ih = 1.0 / sm.H
+        cf = NORM[self.kernel.id, d - 1] * ih  # C_d / H**(d + 2)
+        for _ in range(d + 1):
+            cf *= ih
         columns = [(_GM, masses), (_GX, x), (_GZ, z), (_GPSI, sm.psi), (_GQ, Q), (_GH, sm.H),
-                   (_GRHO, rho), (_GC, c), (_GP, P), (_GU, u), (_GV, velocities)]
+                   (_GIH, ih), (_GCF, cf), (_GRHO, rho), (_GC, c), (_GP, P), (_GU, u),
+                   (_GV, velocities)]
         if diss is not None:
             columns.append((_GALPHA, alpha))
         put_table(props, columns, o)
-        props[:, _GIH] = 1.0 / props[:, _GH]
-        props[:, _GCF] = NORM[self.kernel.id, d - 1] * props[:, _GIH] ** (d + 2)
+        del columns, ih, cf  # (peak memory)
         par = np.array([0.0 if diss is None else diss.alpha_u])
         out_s = np.zeros((n, 6))
         _force_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
                                        lists.inv_length, props, par, out_s, n_threads())
         del props  # (peak memory: the rates below are built without the table)
-        out = np.empty_like(out_s)
-        out[o] = out_s
+        out = scatter_rows(out_s, o)
         del out_s
         acc = out[:, :d] / masses[:, None]
         dy = out[:, 3]
@@ -339,8 +342,7 @@ class NewtonianFormulation:
         _signal_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
                                         lists.inv_length, props, np.zeros(1),
                                         out_s.view(np.int64), n_threads())  # (written as bits)
-        out = np.empty_like(out_s)
-        out[o] = out_s
+        out = scatter_rows(out_s, o)
         return np.maximum(out[:, 0], 2.0 * rates.sound_speed)
 
     def internal_energy(self, domain: Domain, positions: np.ndarray, masses: np.ndarray,

@@ -22,7 +22,7 @@ import numpy as np
 from .domain import Domain
 from .errors import ConvergenceError, StateError
 from .kernels import NORM, kernel_all, w_qdw
-from .loops import FAST, gather_with
+from .loops import FAST, gather_with, scatter_rows, take_rows
 from .neighbours import NeighbourLists, spatial_order
 from .threads import n_threads
 
@@ -106,13 +106,11 @@ class Smoothing:
 
     def gather(self, a: np.ndarray) -> np.ndarray:
         """``a`` (particle order, first axis) in the sorted frame."""
-        return np.ascontiguousarray(np.take(a, self.order, axis=0))
+        return take_rows(a, self.order)
 
     def scatter(self, a_sorted: np.ndarray) -> np.ndarray:
         """``a_sorted`` (sorted frame) back in particle order."""
-        out = np.empty_like(a_sorted)
-        out[self.order] = a_sorted
-        return out
+        return scatter_rows(a_sorted, self.order)
 
 
 @nb.njit(inline="always")
@@ -322,10 +320,10 @@ def solve_smoothing_length(
     # as particles through `order`.
     # (cells of the search radius: the lists below are then built in this order, fastest)
     order = spatial_order(domain, pos, float(min(_SEARCH * H.max(), Rcap)))
-    pos = np.ascontiguousarray(pos[order])
-    H = np.ascontiguousarray(H[order])
-    zs = np.ascontiguousarray(np.asarray(z, dtype=np.float64)[order])
-    xs = np.ascontiguousarray(np.asarray(x, dtype=np.float64)[order])
+    pos = take_rows(pos, order)
+    H = take_rows(H, order)
+    zs = take_rows(np.asarray(z, dtype=np.float64), order)
+    xs = take_rows(np.asarray(x, dtype=np.float64), order)
     target = eta**d * zs
     R = np.minimum(_SEARCH * H, Rcap)
     lo = np.zeros(n)
@@ -388,9 +386,9 @@ def resum(sm: Smoothing, x: np.ndarray, z: np.ndarray, kernel_id: int, d: int,
     (SPEC §3.2). With ``fixed=True`` (H not tied to the particles) ``Omega = 1``, ``psi = 0``."""
     lists = sm.neighbour_lists()
     o = sm.order
-    H = np.ascontiguousarray(sm.H[o])
-    S = list_sums(lists, H, np.ascontiguousarray(np.asarray(z, dtype=np.float64)[o]),
-                  np.ascontiguousarray(np.asarray(x, dtype=np.float64)[o]), kernel_id, d)
+    H = take_rows(sm.H, o)
+    S = list_sums(lists, H, take_rows(np.asarray(z, dtype=np.float64), o),
+                  take_rows(np.asarray(x, dtype=np.float64), o), kernel_id, d)
     return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, 0, fixed, o, lists)
 
 
@@ -403,9 +401,9 @@ def fixed_smoothing(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.
         i = int(np.flatnonzero(~(np.isfinite(H) & (H > 0)))[0])
         raise StateError(f"particle {i}: smoothing length must be positive, got {H[i]!r}")
     o = spatial_order(domain, pos, float(H.max()))  # (the lists' cells: built fastest)
-    Hs = np.ascontiguousarray(H[o])
-    lists = NeighbourLists.build(domain, pos[o], Hs)
-    S = list_sums(lists, Hs, np.ascontiguousarray(np.asarray(z, dtype=np.float64)[o]),
-                  np.ascontiguousarray(np.asarray(x, dtype=np.float64)[o]), kernel_id,
+    Hs = take_rows(H, o)
+    lists = NeighbourLists.build(domain, take_rows(pos, o), Hs)
+    S = list_sums(lists, Hs, take_rows(np.asarray(z, dtype=np.float64), o),
+                  take_rows(np.asarray(x, dtype=np.float64), o), kernel_id,
                   domain.dimension)
     return _from_sums(Hs, S[:, 0::2], S[:, 1::2], domain.dimension, None, None, 0, True, o, lists)
