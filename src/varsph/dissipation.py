@@ -59,14 +59,16 @@ _M, _RHO, _C, _P, _U, _ALPHA, _V = 0, 1, 2, 3, 4, 5, 6
 
 
 @nb.njit(cache=True, inline="always")
-def dissipation_pair(r, inv_r, vr, Fbar, mm, rho_ab, alpha_ab, c_sum, dP, du, alpha_u):
+def dissipation_pair(r, inv_r, vr, Fbar, mm, rho_ab, alpha_ab, c_sum, dP, du, alpha_u,
+                     conduct=True):
     """One pair's dissipation (module docstring): returns ``(fv, heat, q)``.
 
     The viscous force on ``a`` is ``-fv r_ab`` (on ``b`` the opposite), ``heat`` is ``m du/dt``
     from viscosity on both, ``q`` the conduction ``m du/dt`` on ``a`` (``-q`` on ``b``).
     ``inv_r = 1 / max(r, tiny)``, ``vr = v_ab . r_ab``, ``Fbar`` the mean kernel factor,
     ``mm = m_a m_b``, ``c_sum = c_a + c_b``, ``dP = P_a - P_b``, ``du = u_a - u_b``. All zero
-    for ``r = 0``.
+    for ``r = 0``. ``conduct=False`` (a compile-time constant of the caller) leaves the
+    conduction out (``q = 0``, as for ``alpha_u = 0``, without computing it).
     """
     # without branches (the pair loops compile to vector code): v_r = 0 for receding pairs
     v_r = min(vr, 0.0) * inv_r
@@ -75,8 +77,10 @@ def dissipation_pair(r, inv_r, vr, Fbar, mm, rho_ab, alpha_ab, c_sum, dP, du, al
     Pi = -0.5 * alpha_ab * v_sig * v_r * i_rho
     fv = mm * Pi * Fbar
     heat = 0.5 * mm * Pi * Fbar * vr  # >= 0: Fbar <= 0 and vr < 0 (0 when receding)
-    v_u = np.sqrt(abs(dP) * i_rho)
-    q = mm * 0.5 * alpha_u * v_u * du * i_rho * Fbar * r
+    q = 0.0
+    if conduct:
+        v_u = np.sqrt(abs(dP) * i_rho)
+        q = mm * 0.5 * alpha_u * v_u * du * i_rho * Fbar * r
     return fv, heat, q
 
 
@@ -91,7 +95,7 @@ def dissipation_term(dx, r, i, j, H, props, par, ipar, out_a, out_b):
     vr = 0.0  # v_ab . r_ab
     for k in range(d):
         vr += (props[i, _V + k] - props[j, _V + k]) * dx[k]
-    fv, heat, q = dissipation_pair(r, 1.0 / r, vr, Fbar, props[i, _M] * props[j, _M],
+    fv, heat, q = dissipation_pair(r, 1.0 / max(r, 1e-300), vr, Fbar, props[i, _M] * props[j, _M],
                                    0.5 * (props[i, _RHO] + props[j, _RHO]),
                                    0.5 * (props[i, _ALPHA] + props[j, _ALPHA]),
                                    props[i, _C] + props[j, _C], props[i, _P] - props[j, _P],

@@ -128,8 +128,8 @@ values, so non-finite results still reach the checks)."""
 
 
 @nb.njit(inline="always")
-def _gather_slots(term, zero, s0, s1, off, nbr, pos, length, inv_length, props, par, kid, d, out,
-                  active):
+def _gather_slots(term, zero, s0, s1, off, nbr, pos, length, inv_length, props, par, kid, d, opt,
+                  out, active):
     """:func:`gather_with` for the slots ``s0 <= s < s1`` (one thread)."""
     nk = len(zero)
     Lx, Ly, Lz = length[0], length[1], length[2]
@@ -150,28 +150,29 @@ def _gather_slots(term, zero, s0, s1, off, nbr, pos, length, inv_length, props, 
             dy -= Ly * np.floor(dy * iy + 0.5)
             dz = zs - pos[t, 2]
             dz -= Lz * np.floor(dz * iz + 0.5)
-            acc = term(s, t, dx, dy, dz, dx * dx + dy * dy + dz * dz, props, par, kid, d, acc)
+            acc = term(s, t, dx, dy, dz, dx * dx + dy * dy + dz * dz, props, par, kid, d, opt,
+                       acc)
         for k in range(nk):
             out[s, k] = acc[k]
 
 
 @nb.njit(inline="always")
-def gather_with(term, zero, off, nbr, pos, length, inv_length, props, par, kid, d, out, active,
-                nt):
+def gather_with(term, zero, off, nbr, pos, length, inv_length, props, par, kid, d, opt, out,
+                active, nt):
     """The gather loop over neighbour lists: ``out[s, k] = sum over t in nbr[off[s]:off[s+1]]
     of term(...)[k]`` for every slot ``s`` (with ``active`` non-empty: the slots where it is set;
     the other rows are left).
 
-    ``term(s, t, dx, dy, dz, r2, props, par, kid, d, acc) -> acc`` adds the contribution of
+    ``term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc) -> acc`` adds the contribution of
     neighbour ``t`` (minimum-image displacement ``r_s - r_t``, squared distance ``r2``) to the
     tuple ``acc`` (start value ``zero``, a tuple of floats) and returns it. ``pos`` is ``(N, 3)``
     (zero beyond the dimension), ``length`` the periodic lengths (0 on open axes) and
     ``inv_length`` their inverses (0 on open axes). ``props`` is an ``(N, k)`` table (a
     particle's quantities together: one or two cache lines per neighbour), ``par`` a float array,
-    ``kid`` and ``d`` the kernel id and the
-    dimension (compile-time constants of the caller, so that the term's branches on them fold
-    and the loop compiles to vector code; see :func:`varsph.smoothing.grid_sums`). ``t`` is
-    unsigned: use it only as an index.
+    ``kid`` and ``d`` the kernel id and the dimension, ``opt`` an integer option of the term
+    (which of its parts are on); all three are compile-time constants of the caller, so that
+    the term's branches on them fold and the loop compiles to vector code. ``t`` is unsigned:
+    use it only as an index.
 
     Each slot's sum is computed by one thread and written once: no races and no per-thread
     accumulators (results differ between thread counts at rounding level). A pair's contribution
@@ -183,7 +184,7 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, props, par, kid, 
     chunk = (n + nt - 1) // nt
     for th in nb.prange(nt):
         _gather_slots(term, zero, th * chunk, min(n, (th + 1) * chunk), off, nbr, pos, length,
-                      inv_length, props, par, kid, d, out, active)
+                      inv_length, props, par, kid, d, opt, out, active)
 
 
 @intrinsic

@@ -75,16 +75,18 @@ _GROWS = _GV + 3
 
 
 @nb.njit(inline="always")
-def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
+def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """The step's pair term, gather form (contract of :func:`varsph.loops.gather_with`).
 
     The physics is :func:`ideal_pair` and :func:`varsph.dissipation.dissipation_pair` for the
     pair ``a = s``, ``b = t`` (together, so that the kernel factors and ``v_ab . r_ab`` are
     computed once), added to ``a`` only: ``m dv/dt`` (acc 0-2, ideal SPEC §5 plus viscous),
     ``dy/dt`` (3), ``m du/dt`` from viscosity (4) and conduction (5) (SPEC §7, ``par[0]`` the
-    conductivity parameter; zero with the viscosity parameters zero). Every expression is
-    symmetric under ``a <-> b`` up to the sign of ``r_ab``, so the pair's force on ``b``
-    (computed from ``b``) is the opposite one. Zero beyond ``max(H_a, H_b)``.
+    conductivity parameter). ``opt`` says which dissipation terms are on: ``_IDEAL`` (none: the
+    ideal part alone), ``_VISCOUS`` (viscosity) or ``_DISSIPATIVE`` (viscosity and
+    conduction); the terms left out are exact zeros. Every expression is symmetric under
+    ``a <-> b`` up to the sign of ``r_ab``, so the pair's force on ``b`` (computed from ``b``)
+    is the opposite one. Zero beyond ``max(H_a, H_b)``.
     """
     r = np.sqrt(r2)
     inv_r = 1.0 / max(r, 1e-300)  # (one division for both kernel factors and the viscosity)
@@ -95,30 +97,38 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
                               props[t, _GQ])
     vr = ((props[s, _GV] - props[t, _GV]) * dx + (props[s, _GV + 1] - props[t, _GV + 1]) * dy
           + (props[s, _GV + 2] - props[t, _GV + 2]) * dz)
-    # (always evaluated, without a branch: with dissipation off alpha = alpha_u = 0 make every
-    # term an exact zero)
-    fv, heat, q = dissipation_pair(r, inv_r, vr, 0.5 * (F_a + F_b), props[s, _GM] * props[t, _GM],
-                                   0.5 * (props[s, _GRHO] + props[t, _GRHO]),
-                                   0.5 * (props[s, _GALPHA] + props[t, _GALPHA]),
-                                   props[s, _GC] + props[t, _GC], props[s, _GP] - props[t, _GP],
-                                   props[s, _GU] - props[t, _GU], par[0])
-    sp += fv
+    heat = 0.0
+    q = 0.0
+    if opt != _IDEAL:
+        # (without a branch on the pair: alpha = 0 makes the viscous terms exact zeros)
+        fv, heat, q = dissipation_pair(
+            r, inv_r, vr, 0.5 * (F_a + F_b), props[s, _GM] * props[t, _GM],
+            0.5 * (props[s, _GRHO] + props[t, _GRHO]), 0.5 * (props[s, _GALPHA] + props[t, _GALPHA]),
+            props[s, _GC] + props[t, _GC], props[s, _GP] - props[t, _GP],
+            props[s, _GU] - props[t, _GU], par[0], opt == _DISSIPATIVE)
+        sp += fv
     return (acc[0] - sp * dx, acc[1] - sp * dy, acc[2] - sp * dz, acc[3] + g_a * vr,
             acc[4] + heat, acc[5] + q)
 
 
+_IDEAL, _VISCOUS, _DISSIPATIVE = 0, 1, 2
+"""``opt`` of :func:`force_gather_term`: no dissipation, viscosity only, viscosity and
+conduction."""
+
+
 @cache
-def _force_pass(kid: int, d: int):
-    """The compiled :func:`force_gather_term` pass for kernel ``kid`` in ``d`` dimensions."""
+def _force_pass(kid: int, d: int, opt: int = _DISSIPATIVE):
+    """The compiled :func:`force_gather_term` pass for kernel ``kid`` in ``d`` dimensions with
+    the dissipation terms ``opt`` (each combination compiles once: they are constants)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, props, par, out, nt):
         gather_with(force_gather_term, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), off, nbr, pos, length,
-                    inv_length, props, par, kid, d, out, np.empty(0, dtype=np.bool_), nt)
+                    inv_length, props, par, kid, d, opt, out, np.empty(0, dtype=np.bool_), nt)
     return run
 
 
 @nb.njit(inline="always")
-def signal_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
+def signal_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """``v_dt = c_a + c_b - 3 min(0, v_ab . e_ab)`` over pairs within ``max(H_a, H_b)`` (SPEC
     §8), the maximum kept (gather form; columns: sound speed, H, velocity), as the bits of
     the float (:func:`varsph.loops.float_bits`; the pass's output is read as float64)."""
@@ -137,7 +147,7 @@ def _signal_pass(kid: int, d: int):
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, props, par, out, nt):
         gather_with(signal_gather_term, (np.int64(0),), off, nbr, pos, length, inv_length, props,
-                    par, kid, d, out, np.empty(0, dtype=np.bool_), nt)
+                    par, kid, d, 0, out, np.empty(0, dtype=np.bool_), nt)
     return run
 
 
@@ -302,8 +312,9 @@ class NewtonianFormulation:
         del columns, ih, cf  # (peak memory)
         par = np.array([0.0 if diss is None else diss.alpha_u])
         out_s = np.zeros((n, 6))
-        _force_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
-                                       lists.inv_length, props, par, out_s, n_threads())
+        opt = (_IDEAL if diss is None else _VISCOUS if diss.alpha_u == 0.0 else _DISSIPATIVE)
+        _force_pass(self.kernel.id, d, opt)(lists.off, lists.nbr, lists.pos, lists.length,
+                                            lists.inv_length, props, par, out_s, n_threads())
         del props  # (peak memory: the rates below are built without the table)
         out = scatter_rows(out_s, o)
         del out_s

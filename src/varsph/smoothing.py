@@ -114,7 +114,7 @@ class Smoothing:
 
 
 @nb.njit(inline="always")
-def _z_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
+def _z_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """SPEC §3.2 sums at ``H_s`` with the weight ``z`` (row 0): ``sum z_t w(q)`` and
     ``sum z_t (d w + q w'(q))`` (``n`` and ``dn/dH`` up to ``C_d / H**d`` and ``-1/H``)."""
     q = np.sqrt(r2) * props[s, 2]
@@ -124,7 +124,7 @@ def _z_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
 
 
 @nb.njit(inline="always")
-def _zx_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
+def _zx_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """:func:`_z_term` for the weights ``z`` (row 0) and ``x`` (row 1)."""
     q = np.sqrt(r2) * props[s, 2]
     w, g = w_qdw(q, kid, d)
@@ -141,7 +141,7 @@ def _z_pass(kid: int, d: int):
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, props, out, active, nt):
         gather_with(_z_term, (0.0, 0.0), off, nbr, pos, length, inv_length, props,
-                    props[0, :1], kid, d, out, active, nt)
+                    props[0, :1], kid, d, 0, out, active, nt)
     return run
 
 
@@ -151,7 +151,7 @@ def _zx_pass(kid: int, d: int):
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, props, out, active, nt):
         gather_with(_zx_term, (0.0, 0.0, 0.0, 0.0), off, nbr, pos, length, inv_length, props,
-                    props[0, :1], kid, d, out, active, nt)
+                    props[0, :1], kid, d, 0, out, active, nt)
     return run
 
 
