@@ -125,12 +125,15 @@ def _z_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
 
 @nb.njit(inline="always")
 def _zx_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
-    """:func:`_z_term` for the weights ``z`` (row 0) and ``x`` (row 1)."""
+    """:func:`_z_term` for the weights ``z`` (row 0) and ``x`` (row 1); ``opt = 1`` leaves out
+    the derivative sums (columns 1 and 3 stay zero: fixed H needs none)."""
     q = np.sqrt(r2) * props[s, 2]
     w, g = w_qdw(q, kid, d)
-    g += d * w
     zt = props[t, 0]
     xt = props[t, 1]
+    if opt == 1:
+        return acc[0] + zt * w, acc[1], acc[2] + xt * w, acc[3]
+    g += d * w
     return acc[0] + zt * w, acc[1] + zt * g, acc[2] + xt * w, acc[3] + xt * g
 
 
@@ -146,12 +149,13 @@ def _z_pass(kid: int, d: int):
 
 
 @cache
-def _zx_pass(kid: int, d: int):
-    """The compiled :func:`_zx_term` pass (see :func:`_z_pass`)."""
+def _zx_pass(kid: int, d: int, opt: int = 0):
+    """The compiled :func:`_zx_term` pass (see :func:`_z_pass`; ``opt = 1``: no derivative
+    sums)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, props, out, active, nt):
         gather_with(_zx_term, (0.0, 0.0, 0.0, 0.0), off, nbr, pos, length, inv_length, props,
-                    props[0, :1], kid, d, 0, out, active, nt)
+                    props[0, :1], kid, d, opt, out, active, nt)
     return run
 
 
@@ -175,12 +179,14 @@ def _finish_sums(out, props, active, C, W0, dW0, d, nw):
 
 def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray | None,
               kernel_id: int, d: int, active: np.ndarray | None = None,
-              out: np.ndarray | None = None) -> np.ndarray:
+              out: np.ndarray | None = None, derivatives: bool = True) -> np.ndarray:
     """Kernel sums at each slot's own ``H`` over its neighbour list, self term included
     (sorted frame; SPEC §3.2). The lists must hold every particle within ``H`` of a slot.
 
     Columns: ``sum z W``, ``sum z dW/dH`` and, with ``x``, ``sum x W``, ``sum x dW/dH``. With
     ``active`` (bool) only those slots are computed; the other rows of ``out`` are left.
+    ``derivatives=False`` (with ``x``; for fixed H) skips the neighbour sums of the ``dW/dH``
+    columns, which then hold the self term only.
     """
     nw = 1 if x is None else 2
     n = H.size
@@ -193,8 +199,9 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     if out is None:
         out = np.zeros((n, 2 * nw))
     act = np.empty(0, dtype=np.bool_) if active is None else active
-    (_z_pass if x is None else _zx_pass)(int(kernel_id), int(d))(
-        lists.off, lists.nbr, lists.pos, lists.length, lists.inv_length, props, out, act,
+    run = (_z_pass(int(kernel_id), int(d)) if x is None
+           else _zx_pass(int(kernel_id), int(d), 0 if derivatives else 1))
+    run(lists.off, lists.nbr, lists.pos, lists.length, lists.inv_length, props, out, act,
         n_threads())
     W0, _, dW0 = kernel_all(0.0, 1.0, int(kernel_id), int(d))  # the self term at H = 1
     _finish_sums(out, props, act, float(NORM[kernel_id, d - 1]), W0, dW0, int(d), nw)
@@ -388,7 +395,8 @@ def resum(sm: Smoothing, x: np.ndarray, z: np.ndarray, kernel_id: int, d: int,
     o = sm.order
     H = take_rows(sm.H, o)
     S = list_sums(lists, H, take_rows(np.asarray(z, dtype=np.float64), o),
-                  take_rows(np.asarray(x, dtype=np.float64), o), kernel_id, d)
+                  take_rows(np.asarray(x, dtype=np.float64), o), kernel_id, d,
+                  derivatives=not fixed)
     return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, 0, fixed, o, lists)
 
 
@@ -405,5 +413,5 @@ def fixed_smoothing(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.
     lists = NeighbourLists.build(domain, take_rows(pos, o), Hs)
     S = list_sums(lists, Hs, take_rows(np.asarray(z, dtype=np.float64), o),
                   take_rows(np.asarray(x, dtype=np.float64), o), kernel_id,
-                  domain.dimension)
+                  domain.dimension, derivatives=False)  # (fixed H: Omega = 1, psi = 0)
     return _from_sums(Hs, S[:, 0::2], S[:, 1::2], domain.dimension, None, None, 0, True, o, lists)
