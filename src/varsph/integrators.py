@@ -25,7 +25,8 @@ def cfl_timestep(sim: Simulation, courant: float) -> float:
     vdt = sim.formulation.signal_speed(sim.domain, sim.state.positions, sim.state.velocities, rates)
     H = rates.smoothing_length
     dt = courant * float(np.min(H / vdt))
-    amag = np.sqrt(np.sum(rates.acceleration**2, axis=1))
+    a = rates.acceleration
+    amag = np.sqrt(np.einsum("ij,ij->i", a, a))
     with np.errstate(divide="ignore"):
         dt_acc = 0.25 * float(np.min(np.sqrt(H / amag)))
     return min(dt, dt_acc)

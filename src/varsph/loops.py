@@ -204,8 +204,9 @@ def float_bits(typingctx, x):
 
 @nb.njit(cache=True, parallel=True)
 def _put_table(table, order, scalars, ks, vectors, kv):
-    for s in nb.prange(order.size):
-        i = order[s]
+    ident = order.size == 0  # (no order: the identity)
+    for s in nb.prange(table.shape[0]):
+        i = np.int64(s) if ident else np.int64(order[s])
         for c in range(len(scalars)):
             table[s, ks[c]] = scalars[c][i]
         for c in range(len(vectors)):
@@ -214,11 +215,13 @@ def _put_table(table, order, scalars, ks, vectors, kv):
                 table[s, kv[c] + m] = v[i, m]
 
 
-def put_table(table: np.ndarray, columns: list[tuple[int, np.ndarray]], order: np.ndarray) -> None:
+def put_table(table: np.ndarray, columns: list[tuple[int, np.ndarray]],
+              order: np.ndarray | None = None) -> None:
     """``table[s, k:k + m] = values[order[s]]`` for each ``(k, values)`` of ``columns``, with
     ``(N,)`` (``m = 1``) or ``(N, m)`` ``values``: the per-particle columns of a gather pass's
     table, in the sorted frame, written row by row in one compiled pass (each row of ``table``
-    is written once, and no temporary arrays are made for contiguous float64 inputs)."""
+    is written once, and no temporary arrays are made for contiguous float64 inputs). Without
+    ``order`` the values are already in the table's order."""
     scalars, ks, vectors, kv = [], [], [], []
     for k, values in columns:
         v = np.ascontiguousarray(values, dtype=np.float64)
@@ -233,7 +236,8 @@ def put_table(table: np.ndarray, columns: list[tuple[int, np.ndarray]], order: n
         scalars, ks = [np.empty(0)], [0]
     if not vectors:
         vectors, kv = [np.empty((0, 0))], [0]
-    _put_table(table, order, tuple(scalars), np.array(ks, dtype=np.int64), tuple(vectors),
+    o = np.empty(0, dtype=np.int64) if order is None else order
+    _put_table(table, o, tuple(scalars), np.array(ks, dtype=np.int64), tuple(vectors),
                np.array(kv, dtype=np.int64))
 
 

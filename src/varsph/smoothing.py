@@ -22,7 +22,7 @@ import numpy as np
 from .domain import Domain
 from .errors import ConvergenceError, StateError
 from .kernels import NORM, kernel_all, w_qdw
-from .loops import FAST, gather_with, scatter_rows, take_rows
+from .loops import FAST, gather_with, put_table, scatter_rows, take_rows
 from .neighbours import NeighbourLists, spatial_order
 from .threads import n_threads
 
@@ -191,13 +191,9 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     nw = 1 if x is None else 2
     n = H.size
     props = np.zeros((n, 3))
-    props[:, 0] = z
-    if x is not None:
-        props[:, 1] = x
-    ih = 1.0 / H
-    props[:, 2] = ih
+    put_table(props, [(0, z), (2, 1.0 / H)] + ([] if x is None else [(1, x)]))
     if out is None:
-        out = np.zeros((n, 2 * nw))
+        out = np.zeros((n, 2 * nw)) if active is not None else np.empty((n, 2 * nw))
     act = np.empty(0, dtype=np.bool_) if active is None else active
     run = (_z_pass(int(kernel_id), int(d)) if x is None
            else _zx_pass(int(kernel_id), int(d), 0 if derivatives else 1))
