@@ -166,3 +166,46 @@ def test_neighbour_lists_are_symmetric_at_ties_across_a_periodic_boundary():
         off, nbr = neighbour_lists(dom, x, np.full(x.shape[0], R))
         entries = {(s, int(t)) for s in range(x.shape[0]) for t in nbr[off[s]:off[s + 1]]}
         assert entries == {(t, s) for s, t in entries}
+
+
+def test_cell_index_is_a_bijection_with_rows_contiguous():
+    """The blocked cell numbering (rows in blocks along axis 1, a smaller last block) is a
+    bijection onto 0..ncells-1 that it inverts, and a row of cells has consecutive indices."""
+    from varsph.neighbours import _YBLOCK, _cell_id, _cell_xyz
+
+    for ncell in ((5, 1, 1), (4, 7, 1), (3, 2 * _YBLOCK + 3, 4), (6, _YBLOCK, 5), (2, 1, 9)):
+        nc = np.array(ncell, dtype=np.int64)
+        ids = {}
+        for cz in range(ncell[2]):
+            for cy in range(ncell[1]):
+                for cx in range(ncell[0]):
+                    c = _cell_id(cx, cy, cz, nc)
+                    ids[c] = (cx, cy, cz)
+                    assert _cell_xyz(c, nc) == (cx, cy, cz)
+                    if cx:
+                        assert c == _cell_id(0, cy, cz, nc) + cx
+        assert sorted(ids) == list(range(int(np.prod(ncell))))
+
+
+@pytest.mark.parametrize("periodic", [True, False, "mixed"])
+def test_neighbour_lists_over_many_row_blocks(periodic):
+    """A 3-D box long along axis 1 (over two blocks of rows plus a partial one): the lists
+    equal the brute-force pairs both ways, from any particle order and from cell order."""
+    from varsph.neighbours import _YBLOCK, spatial_order
+
+    rng = np.random.default_rng(3)
+    per = [True, False, True] if periodic == "mixed" else periodic
+    box = np.array([0.3, 2.0, 0.3])  # (3 cells along axes 0 and 2: the row search, no fallback)
+    n = 3000
+    x = rng.random((n, 3)) * box
+    R = rng.uniform(0.5, 1.0, n) * 0.09
+    dom = Domain(3, box=box, periodic=per)
+    ref = brute_force_pairs(dom, x, R)
+    both = ref | {(j, i) for i, j in ref}
+    o = spatial_order(dom, x, float(R.max()))
+    for xs, Rs, perm in ((x, R, np.arange(n)), (x[o], R[o], o)):
+        lists = NeighbourLists.build(dom, np.ascontiguousarray(xs), Rs)
+        assert int(np.floor(box[1] / R.max())) > 2 * _YBLOCK
+        entries = {(int(perm[s]), int(perm[t])) for s in range(n)
+                   for t in lists.nbr[lists.off[s]:lists.off[s + 1]]}
+        assert len(entries) == lists.nbr.size and entries == both

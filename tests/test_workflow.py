@@ -206,21 +206,21 @@ def test_cli_restart_continues_and_refuses_physics_changes(tmp_path, capsys):
 # ----------------------------------------------------------------------------- monitor, failures
 
 @nb.njit(inline="always")
-def _broken_term(s, t, dx, dy, dz, r2, props, par, kid, d, acc):
+def _broken_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """The step's pair force (SPEC §5 plus dissipation) weakened by 10 % on the particle with the
     lower slot of each pair: breaks Newton's third law."""
-    f = varsph.newtonian.force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d,
+    f = varsph.newtonian.force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt,
                                            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     w = 0.9 if np.int64(t) > s else 1.0
     return (acc[0] + w * f[0], acc[1] + w * f[1], acc[2] + w * f[2], acc[3] + f[3],
             acc[4] + f[4], acc[5] + f[5])
 
 
-def _broken_pass(kid, d):
+def _broken_pass(kid, d, opt):
     @nb.njit(parallel=True)
     def run(off, nbr, pos, length, inv_length, props, par, out, nt):
         varsph.loops.gather_with(_broken_term, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), off, nbr, pos,
-                                 length, inv_length, props, par, kid, d, out,
+                                 length, inv_length, props, par, kid, d, opt, out,
                                  np.empty(0, dtype=np.bool_), nt)
     return run
 

@@ -20,23 +20,50 @@ from .domain import Domain
 from .errors import StateError
 from .threads import n_threads
 
+_YBLOCK = 8
+"""Rows of cells (along axis 0) are numbered in blocks of ``_YBLOCK`` consecutive rows along
+axis 1, each block through all of axis 2 (:func:`_cell_id`). A sweep over the cells in this
+order touches the table rows of about ``3 (_YBLOCK + 2)`` rows of cells at a time, instead of
+three whole planes: at N = 1e6 that is ~3 MB instead of ~10 MB, within a core's L2 cache."""
+
+
+@nb.njit(cache=True, inline="always")
+def _cell_id(cx, cy, cz, ncell):
+    """The index of cell ``(cx, cy, cz)``: ``cx`` fastest (a row of cells holds consecutive
+    indices), then the rows in blocks of ``_YBLOCK`` along axis 1 (row ``cy`` inside its block,
+    then ``cz``), then the blocks. The identity order in 1-D and 2-D."""
+    nx, ny, nz = ncell[0], ncell[1], ncell[2]
+    b = cy // _YBLOCK
+    nb_ = min(_YBLOCK, ny - b * _YBLOCK)  # (the last block may be smaller)
+    return cx + nx * (b * _YBLOCK * nz + cz * nb_ + (cy - b * _YBLOCK))
+
+
+@nb.njit(cache=True, inline="always")
+def _cell_xyz(c, ncell):
+    """The inverse of :func:`_cell_id`: ``(cx, cy, cz)`` of cell index ``c``."""
+    nx, ny, nz = ncell[0], ncell[1], ncell[2]
+    cx = c % nx
+    r = c // nx
+    b = r // (_YBLOCK * nz)
+    rr = r - b * _YBLOCK * nz
+    nb_ = min(_YBLOCK, ny - b * _YBLOCK)
+    return cx, b * _YBLOCK + rr % nb_, rr // nb_
+
 
 @nb.njit(cache=True)
 def _bin(pos, lower, width, ncell):
     n, d = pos.shape
     cell = np.empty(n, dtype=np.int64)
+    c3 = np.zeros(3, dtype=np.int64)
     for i in range(n):
-        c = 0
-        stride = 1
         for k in range(d):
             ik = int(np.floor((pos[i, k] - lower[k]) / width[k]))
             if ik < 0:
                 ik = 0
             elif ik >= ncell[k]:
                 ik = ncell[k] - 1
-            c += ik * stride
-            stride *= ncell[k]
-        cell[i] = c
+            c3[k] = ik
+        cell[i] = _cell_id(c3[0], c3[1], c3[2], ncell)
     return cell
 
 
@@ -133,10 +160,7 @@ def _stencil(ncell, periodic, length, d):
     na = np.ones(3, dtype=np.int64)
     c3 = np.empty(3, dtype=np.int64)
     for c in range(ncells):
-        rem = c
-        for k in range(3):
-            c3[k] = rem % ncell[k]
-            rem //= ncell[k]
+        c3[0], c3[1], c3[2] = _cell_xyz(c, ncell)
         for k in range(3):
             m = 0
             if k >= d:
@@ -169,7 +193,7 @@ def _stencil(ncell, periodic, length, d):
         for a in range(na[0]):
             for b in range(na[1]):
                 for e in range(na[2]):
-                    cc = ax[0, a] + ncell[0] * (ax[1, b] + ncell[1] * ax[2, e])
+                    cc = _cell_id(ax[0, a], ax[1, b], ax[2, e], ncell)
                     if cc < c:  # each cell pair once: the later cell is searched from the earlier
                         continue
                     nbr[c, w] = cc
@@ -264,9 +288,7 @@ def _segments(c, start, ncell, periodic, length, seg):
     image); axes beyond the dimension have one cell.
     """
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
-    cx = c % nx
-    cy = (c // nx) % ny
-    cz = c // (nx * ny)
+    cx, cy, cz = _cell_xyz(c, ncell)
     m = 0
     for oz in range(-1 if nz > 1 else 0, 2 if nz > 1 else 1):
         tz, shz = _axis_image(cz + oz, nz, periodic[2], length[2])
@@ -276,7 +298,7 @@ def _segments(c, start, ncell, periodic, length, seg):
             ty, shy = _axis_image(cy + oy, ny, periodic[1], length[1])
             if ty < 0:
                 continue
-            row = nx * (ty + ny * tz)
+            row = _cell_id(0, ty, tz, ncell)
             for piece in range(3):
                 # piece 0: the cells inside [0, nx); 1: wrapped below 0; 2: wrapped above nx
                 x0 = cx - 1 if nx > 1 else cx
