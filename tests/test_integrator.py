@@ -56,3 +56,22 @@ def test_T10_sound_speed_multi_d(d):
                                                      eta=3.6, lattice="cubic")
     c, cs = measure_sound_speed(sim)
     assert abs(c / cs - 1.0) < 1e-2
+
+
+def test_fixed_smoothing_lengths_stay_fixed_through_steps():
+    """With ``fixed_h`` the prescribed H is kept: the drift's H guess (from the velocity
+    divergence, for the H solve) is not applied."""
+    import numpy as np
+
+    from varsph import Simulation
+    from varsph.bench import make_box
+
+    pos, vel, n = make_box(512, seed=3)
+    vel = vel - 0.5 * (pos - 0.5)  # (a converging flow: div v < 0 everywhere)
+    H = np.full(n, 2.4 / 8)
+    sim = Simulation.from_arrays(pos, vel, 1.0 / n, 1.5, dimension=3, box=np.ones(3),
+                                 periodic=True, fixed_h=True, smoothing_length=H, dt=1e-3)
+    for _ in range(3):
+        sim.step()
+    assert np.array_equal(sim.state.smoothing_length, H)
+    assert np.array_equal(sim.rates().smoothing_length, H)

@@ -130,7 +130,9 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
 
     if mode not in ("full", "equal"):
         raise ValueError(f"mode must be 'full' or 'equal', got {mode!r}")
-    threads = [int(t) for t in threads]
+    threads = list(dict.fromkeys(int(t) for t in threads))  # (each count once, in order)
+    if not threads or min(threads) < 1:
+        raise ValueError(f"threads must be a non-empty list of positive counts, got {threads!r}")
     repeats = max(1, int(repeats))
     pos, vel, N = make_box(n, seed, shuffle)
     t0 = time.perf_counter()
@@ -148,7 +150,7 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
         def work():
             sim._evaluate()
     del pos, vel
-    setup = {}
+    setup = {}  # (the first count: set-up and first step; the others: their first step)
     for t in threads:
         set_threads(t)
         work()  # warm-up (and compilation on a first start)

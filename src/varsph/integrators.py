@@ -98,9 +98,10 @@ class Leapfrog:
         s.positions = positions
         s.time += dt
         s.step += 1
-        # Starting guess of the next H solve: H ~ rho^(-1/d), so d ln H / dt = div v / d.
-        # (Only the guess: the solve converges to the same root, in fewer Newton steps.)
-        s.smoothing_length = s.smoothing_length * np.exp(dt * div_v / sim.domain.dimension)
+        if not sim.formulation.fixed_h:
+            # Starting guess of the next H solve: H ~ rho^(-1/d), so d ln H / dt = div v / d.
+            # (Only the guess: the solve converges to the same root, in fewer Newton steps.)
+            s.smoothing_length = s.smoothing_length * np.exp(dt * div_v / sim.domain.dimension)
 
     def _symplectic(self, sim: Simulation, dt: float) -> None:
         s = sim.state

@@ -207,12 +207,23 @@ def _put_table(table, order, scalars, ks, vectors, kv):
     ident = order.size == 0  # (no order: the identity)
     for s in nb.prange(table.shape[0]):
         i = np.int64(s) if ident else np.int64(order[s])
-        for c in range(len(scalars)):
+        for c in range(ks.size):
             table[s, ks[c]] = scalars[c][i]
-        for c in range(len(vectors)):
+        for c in range(kv.size):
             v = vectors[c]
             for m in range(v.shape[1]):
                 table[s, kv[c] + m] = v[i, m]
+
+
+def _rows_as_float(name: str, values: np.ndarray, n: int) -> np.ndarray:
+    """``values`` as a writeable contiguous float64 array of ``n`` rows (a copy only where
+    needed: numba types read-only arrays apart, which would break the tuples of columns)."""
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    if not v.flags.writeable:
+        v = v.copy()
+    if v.ndim not in (1, 2) or v.shape[0] != n:
+        raise ValueError(f"{name} has shape {v.shape}, expected ({n},) or ({n}, m)")
+    return v
 
 
 def put_table(table: np.ndarray, columns: list[tuple[int, np.ndarray]],
@@ -221,24 +232,28 @@ def put_table(table: np.ndarray, columns: list[tuple[int, np.ndarray]],
     ``(N,)`` (``m = 1``) or ``(N, m)`` ``values``: the per-particle columns of a gather pass's
     table, in the sorted frame, written row by row in one compiled pass (each row of ``table``
     is written once, and no temporary arrays are made for contiguous float64 inputs). Without
-    ``order`` the values are already in the table's order."""
+    ``order`` the values are already in the table's order; ``order`` is a permutation of
+    ``range(N)``, ``N = table.shape[0]``."""
+    n = table.shape[0]
+    if order is not None and order.shape != (n,):
+        raise ValueError(f"order has shape {order.shape}, expected ({n},)")
     scalars, ks, vectors, kv = [], [], [], []
     for k, values in columns:
-        v = np.ascontiguousarray(values, dtype=np.float64)
+        v = _rows_as_float(f"column {k}", values, n)
+        if not 0 <= int(k) <= table.shape[1] - (1 if v.ndim == 1 else v.shape[1]):
+            raise ValueError(f"column {k} does not fit a table of {table.shape[1]} columns")
         if v.ndim == 1:
             scalars.append(v)
             ks.append(int(k))
         else:
-            vectors.append(v.reshape(v.shape[0], -1))
+            vectors.append(v)
             kv.append(int(k))
-    # (empty groups get a placeholder with no columns: the compiled loop skips it)
-    if not scalars:
-        scalars, ks = [np.empty(0)], [0]
-    if not vectors:
-        vectors, kv = [np.empty((0, 0))], [0]
-    o = np.empty(0, dtype=np.int64) if order is None else order
-    _put_table(table, o, tuple(scalars), np.array(ks, dtype=np.int64), tuple(vectors),
-               np.array(kv, dtype=np.int64))
+    if n == 0:
+        return
+    # (an empty group gets a placeholder array, never read: its index array is empty)
+    _put_table(table, np.empty(0, dtype=np.int64) if order is None else order,
+               tuple(scalars or [np.empty(0)]), np.array(ks, dtype=np.int64),
+               tuple(vectors or [np.empty((0, 0))]), np.array(kv, dtype=np.int64))
 
 
 @nb.njit(cache=True, parallel=True)
@@ -259,9 +274,10 @@ def _scatter_rows(a, order, out):
 
 def take_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
     """``a[order]`` along the first axis, as a new contiguous array (a float64 ``a``, ``(N,)``
-    or ``(N, m)``, in one parallel compiled pass; other dtypes through numpy)."""
+    or ``(N, m)``, in one parallel compiled pass; other dtypes through numpy). ``order`` holds
+    indices in ``range(N)`` (not checked in the compiled pass)."""
     a = np.asarray(a)
-    if a.dtype != np.float64 or a.ndim > 2:
+    if a.dtype != np.float64 or a.ndim > 2 or a.shape[0] == 0 or order.size == 0:
         return np.ascontiguousarray(np.take(a, order, axis=0))
     out = np.empty((order.size,) + a.shape[1:])
     _take_rows(a.reshape(a.shape[0], -1), order, out.reshape(order.size, -1))
@@ -269,10 +285,12 @@ def take_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
 
 
 def scatter_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
-    """The array ``out`` with ``out[order] = a`` (``order`` a permutation; the inverse of
-    :func:`take_rows`; a float64 ``a`` in one parallel compiled pass)."""
+    """The array ``out`` with ``out[order] = a`` (``order`` a permutation of ``range(N)``; the
+    inverse of :func:`take_rows`; a float64 ``a`` in one parallel compiled pass)."""
     a = np.asarray(a)
-    if a.dtype != np.float64 or a.ndim > 2:
+    if order.shape != (a.shape[0],):
+        raise ValueError(f"order has shape {order.shape}, expected ({a.shape[0]},)")
+    if a.dtype != np.float64 or a.ndim > 2 or a.shape[0] == 0:
         out = np.empty_like(a)
         out[order] = a
         return out

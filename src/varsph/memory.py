@@ -20,9 +20,13 @@ N = 1e5, proportional to N) and the page faults of reusing the pages would cost 
 
 def _find_trim():
     try:
-        return getattr(ctypes.CDLL(None), "malloc_trim", None)  # glibc only
-    except OSError:  # pragma: no cover - no C library handle on this platform
+        f = getattr(ctypes.CDLL(None), "malloc_trim", None)  # glibc only
+    except (OSError, TypeError):  # pragma: no cover - no handle on this platform (Windows)
         return None
+    if f is not None:
+        f.argtypes = [ctypes.c_size_t]
+        f.restype = ctypes.c_int
+    return f
 
 
 _malloc_trim = _find_trim()

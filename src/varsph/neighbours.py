@@ -612,8 +612,9 @@ def neighbour_lists(domain: Domain, positions: np.ndarray,
 
 def spatial_order(domain: Domain, positions: np.ndarray, cell_size: float) -> np.ndarray:
     """A permutation (int64) that puts the particles in cell order: cells of about
-    ``cell_size`` (at least, and at most ``4 N`` cells), in lexicographic order (axis 0 fastest),
-    by the first coordinate inside a cell (ties in the original order). Arrays gathered with it
+    ``cell_size`` (at least, and at most ``4 N`` cells), numbered by :func:`_cell_id` (axis 0
+    fastest, rows in blocks along axis 1), by the first coordinate inside a cell (ties in the
+    original order). Arrays gathered with it
     are spatially local, which makes the pair loops' memory accesses cache-friendly."""
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     if pos.shape[0] == 0:

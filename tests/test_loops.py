@@ -1,0 +1,63 @@
+"""The sorted-frame helpers of the gather passes (``loops.put_table``, ``take_rows``,
+``scatter_rows``) against numpy indexing, including the edge cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from varsph.loops import put_table, scatter_rows, take_rows
+
+
+@pytest.mark.parametrize("with_order", [True, False])
+def test_put_table_equals_numpy_indexing(with_order):
+    rng = np.random.default_rng(0)
+    n = 500
+    o = rng.permutation(n) if with_order else None
+    a, b = rng.random(n), rng.random(n)
+    b.flags.writeable = False  # (read-only inputs are copied, not mistyped)
+    v = rng.random((n, 3))[:, ::-1]  # (non-contiguous)
+    t = np.full((n, 7), 7.0)
+    put_table(t, [(0, a), (5, b), (2, v)], o)
+    idx = np.arange(n) if o is None else o
+    ref = np.full((n, 7), 7.0)
+    ref[:, 0], ref[:, 5], ref[:, 2:5] = a[idx], b[idx], v[idx]
+    assert np.array_equal(t, ref)
+    # only vectors, only scalars: the other columns stay as they were
+    t = np.full((n, 7), 7.0)
+    put_table(t, [(1, v)], o)
+    ref = np.full((n, 7), 7.0)
+    ref[:, 1:4] = v[idx]
+    assert np.array_equal(t, ref)
+    t = np.full((n, 7), 7.0)
+    put_table(t, [(6, a)], o)
+    ref = np.full((n, 7), 7.0)
+    ref[:, 6] = a[idx]
+    assert np.array_equal(t, ref)
+
+
+def test_put_table_rejects_mismatched_shapes():
+    t = np.zeros((10, 3))
+    with pytest.raises(ValueError, match="column 0 has shape"):
+        put_table(t, [(0, np.zeros(9))])
+    with pytest.raises(ValueError, match="does not fit"):
+        put_table(t, [(1, np.zeros((10, 3)))])
+    with pytest.raises(ValueError, match="order has shape"):
+        put_table(t, [(0, np.zeros(10))], np.arange(9))
+    put_table(np.zeros((0, 3)), [(0, np.zeros(0))], np.empty(0, np.int64))  # N = 0: nothing
+
+
+def test_take_and_scatter_rows_equal_numpy():
+    rng = np.random.default_rng(1)
+    for shape in ((300,), (300, 3), (300, 1)):
+        a = rng.random(shape)
+        o = rng.permutation(300)
+        assert np.array_equal(take_rows(a, o), a[o])
+        back = scatter_rows(take_rows(a, o), o)
+        assert np.array_equal(back, a)
+    ints = np.arange(5)
+    assert np.array_equal(take_rows(ints, np.array([4, 0])), [4, 0])
+    assert take_rows(np.zeros((0, 3)), np.empty(0, np.int64)).shape == (0, 3)
+    assert scatter_rows(np.zeros(0), np.empty(0, np.int64)).shape == (0,)
+    with pytest.raises(ValueError, match="order has shape"):
+        scatter_rows(np.zeros(4), np.arange(3))
