@@ -257,19 +257,14 @@ def put_table(table: np.ndarray, columns: list[tuple[int, np.ndarray]],
 
 
 @nb.njit(cache=True, parallel=True)
-def _take_rows(a, order, out):
+def _permute_rows(a, order, out, scatter):
+    """``out[s] = a[order[s]]`` (gather) or, with ``scatter``, ``out[order[s]] = a[s]``."""
     for s in nb.prange(order.size):
-        i = order[s]
+        i = np.int64(order[s])
+        src = np.int64(s) if scatter else i
+        dst = i if scatter else np.int64(s)
         for c in range(a.shape[1]):
-            out[s, c] = a[i, c]
-
-
-@nb.njit(cache=True, parallel=True)
-def _scatter_rows(a, order, out):
-    for s in nb.prange(order.size):
-        i = order[s]
-        for c in range(a.shape[1]):
-            out[i, c] = a[s, c]
+            out[dst, c] = a[src, c]
 
 
 def take_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
@@ -280,7 +275,7 @@ def take_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
     if a.dtype != np.float64 or a.ndim > 2 or a.shape[0] == 0 or order.size == 0:
         return np.ascontiguousarray(np.take(a, order, axis=0))
     out = np.empty((order.size,) + a.shape[1:])
-    _take_rows(a.reshape(a.shape[0], -1), order, out.reshape(order.size, -1))
+    _permute_rows(a.reshape(a.shape[0], -1), order, out.reshape(order.size, -1), False)
     return out
 
 
@@ -295,6 +290,6 @@ def scatter_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
         out[order] = a
         return out
     out = np.empty(a.shape)
-    _scatter_rows(np.ascontiguousarray(a).reshape(a.shape[0], -1), order,
-                  out.reshape(a.shape[0], -1))
+    _permute_rows(np.ascontiguousarray(a).reshape(a.shape[0], -1), order,
+                  out.reshape(a.shape[0], -1), True)
     return out
