@@ -124,6 +124,14 @@ def _wrap(pos, lower, length, upper, periodic):
 
 
 @nb.njit(cache=True, inline="always")
+def nearest_image(dx: float, length: float, inv_length: float) -> float:
+    """The minimum image of a separation ``dx`` along a periodic axis of ``length`` (with
+    ``inv_length = 1 / length``), without branches; ``length = inv_length = 0`` on an open axis
+    leaves ``dx`` unchanged (the form the pair loops vectorise)."""
+    return dx - length * np.floor(dx * inv_length + 0.5)
+
+
+@nb.njit(cache=True, inline="always")
 def min_image(pos: np.ndarray, i: int, j: int, length: np.ndarray, periodic: np.ndarray,
               dx: np.ndarray) -> float:
     """Fill ``dx`` with the minimum-image ``r_i - r_j`` and return its norm (compiled)."""

@@ -24,7 +24,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from .domain import min_image
+from .domain import min_image, nearest_image
 
 TERM_SIG = types.void(
     types.float64[::1],  # dx
@@ -144,12 +144,9 @@ def _gather_slots(term, zero, s0, s1, off, nbr, pos, length, inv_length, props, 
         for k in range(np.uint64(off[s]), np.uint64(off[s + 1])):
             t = nbr[k]
             # minimum image without branches (length 0 on open axes)
-            dx = xs - pos[t, 0]
-            dx -= Lx * np.floor(dx * ix + 0.5)
-            dy = ys - pos[t, 1]
-            dy -= Ly * np.floor(dy * iy + 0.5)
-            dz = zs - pos[t, 2]
-            dz -= Lz * np.floor(dz * iz + 0.5)
+            dx = nearest_image(xs - pos[t, 0], Lx, ix)
+            dy = nearest_image(ys - pos[t, 1], Ly, iy)
+            dz = nearest_image(zs - pos[t, 2], Lz, iz)
             acc = term(s, t, dx, dy, dz, dx * dx + dy * dy + dz * dz, props, par, kid, d, opt,
                        acc)
         for k in range(nk):

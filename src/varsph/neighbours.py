@@ -16,9 +16,15 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .domain import Domain
+from .domain import Domain, nearest_image
 from .errors import StateError
 from .threads import n_threads
+
+_CELL_MARGIN = 1e-7
+"""Relative margin of the cell size and of the list search's axis-0 window over ``max(R)``: far
+above the rounding of the binning (``eps`` times the cells per axis), far below anything a
+search pays for."""
+
 
 _YBLOCK = 8
 """Rows of cells (along axis 0) are numbered in blocks of ``_YBLOCK`` consecutive rows along
@@ -331,6 +337,17 @@ def _segments(c, start, ncell, periodic, length, seg):
     return m
 
 
+@nb.njit(cache=True, inline="always")
+def _is_neighbour(x, y, z, sR2, t, s, x0, y0, z0, shx, shy, shz, Rs2):
+    """The list search's test: slot ``t != s`` within ``max(R_s, R_t)`` of slot ``s`` at
+    ``(x0, y0, z0)`` (image shift ``sh``). The separation is ``(x_s - x_t) - shift``, which
+    rounds alike from both sides, so the lists are symmetric at ties."""
+    dx = (x0 - x[t]) - shx
+    dy = (y0 - y[t]) - shy
+    dz = (z0 - z[t]) - shz
+    return (dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != s)
+
+
 @nb.njit(cache=True, parallel=True, fastmath={"nsz"})
 def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, nt):
     """Count (``fill=False``: ``off[s + 1]`` = the number of neighbours of slot ``s``) or write
@@ -423,28 +440,19 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
                     if not fill:
                         for j in range(lnp):
                             t = lo + j
-                            dx = (x0 - x[t]) - shx  # ((s, t) and (t, s) round alike)
-                            dy = (y0 - y[t]) - shy
-                            dz = (z0 - z[t]) - shz
-                            cnt += ((dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us)
-                                    & (j < ln))
+                            cnt += (_is_neighbour(x, y, z, sR2, t, us, x0, y0, z0, shx, shy, shz,
+                                                  Rs2) & (j < ln))
                         continue
                     if safe:
                         for j in range(ln):
                             t = lo + j
-                            dx = (x0 - x[t]) - shx  # ((s, t) and (t, s) round alike)
-                            dy = (y0 - y[t]) - shy
-                            dz = (z0 - z[t]) - shz
-                            if (dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us):
+                            if _is_neighbour(x, y, z, sR2, t, us, x0, y0, z0, shx, shy, shz, Rs2):
                                 nbr[w] = order[t]
                                 w += 1
                         continue
                     for j in range(lnp):
                         t = lo + j
-                        dx = (x0 - x[t]) - shx  # ((s, t) and (t, s) round alike)
-                        dy = (y0 - y[t]) - shy
-                        dz = (z0 - z[t]) - shz
-                        buf[j] = (dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != us)
+                        buf[j] = _is_neighbour(x, y, z, sR2, t, us, x0, y0, z0, shx, shy, shz, Rs2)
                     for j in range(ln):
                         nbr[w] = lo + j
                         w += buf[j]
@@ -459,12 +467,6 @@ def _exclusive_cumsum(counts):
     for i in range(counts.size):
         off[i + 1] = off[i] + counts[i]
     return off
-
-
-_CELL_MARGIN = 1e-7
-"""Relative margin of the cell size and of the list search's axis-0 window over ``max(R)``: far
-above the rounding of the binning (``eps`` times the cells per axis), far below anything a
-search pays for."""
 
 
 @nb.njit(cache=True)
@@ -707,13 +709,9 @@ def _csr_keep(off, nbr, pos, length, inv_length, R, kept, ends, nt):
             m = np.uint64(off[s + 1]) - k0
             for j in range(m):
                 t = nbr[k0 + j]
-                # minimum image without branches (length 0 on open axes), as in the gather loops
-                dx = xs - pos[t, 0]
-                dx -= length[0] * np.floor(dx * inv_length[0] + 0.5)
-                dy = ys - pos[t, 1]
-                dy -= length[1] * np.floor(dy * inv_length[1] + 0.5)
-                dz = zs - pos[t, 2]
-                dz -= length[2] * np.floor(dz * inv_length[2] + 0.5)
+                dx = nearest_image(xs - pos[t, 0], length[0], inv_length[0])
+                dy = nearest_image(ys - pos[t, 1], length[1], inv_length[1])
+                dz = nearest_image(zs - pos[t, 2], length[2], inv_length[2])
                 Rm = max(Rs, R[t])
                 buf[j] = dx * dx + dy * dy + dz * dz < Rm * Rm
             w0 = w

@@ -25,7 +25,7 @@ from .domain import Domain
 from .eos import IdealGas
 from .errors import ConfigError, StateError
 from .kernels import NORM, Kernel, kernel_F, w_dwq_iq
-from .loops import FAST, TERM_SIG, float_bits, gather_with, put_table, scatter_rows, take_rows
+from .loops import FAST, TERM_SIG, float_bits, gather_with, put_table, scatter_rows
 from .memory import release_free_memory
 from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
@@ -74,6 +74,11 @@ _GM, _GX, _GZ, _GPSI, _GQ, _GH, _GIH, _GCF, _GRHO, _GC, _GP, _GU, _GALPHA, _GV =
 _GROWS = _GV + 3
 
 
+_IDEAL, _VISCOUS, _DISSIPATIVE = 0, 1, 2
+"""``opt`` of :func:`force_gather_term`: no dissipation, viscosity only, viscosity and
+conduction."""
+
+
 @nb.njit(inline="always")
 def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """The step's pair term, gather form (contract of :func:`varsph.loops.gather_with`).
@@ -109,11 +114,6 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
         sp += fv
     return (acc[0] - sp * dx, acc[1] - sp * dy, acc[2] - sp * dz, acc[3] + g_a * vr,
             acc[4] + heat, acc[5] + q)
-
-
-_IDEAL, _VISCOUS, _DISSIPATIVE = 0, 1, 2
-"""``opt`` of :func:`force_gather_term`: no dissipation, viscosity only, viscosity and
-conduction."""
 
 
 @cache
@@ -154,8 +154,7 @@ def _signal_pass(kid: int, d: int):
 def _lists_of(domain: Domain, positions: np.ndarray, sm: Smoothing) -> NeighbourLists:
     """The neighbour lists of the smoothing's frame (built when its sums came from a pair list)."""
     if sm.neighbour_lists() is None:
-        o = sm.order
-        sm.lists = NeighbourLists.build(domain, take_rows(positions, o), take_rows(sm.H, o))
+        sm.lists = NeighbourLists.build(domain, sm.gather(positions), sm.gather(sm.H))
     return sm.lists
 
 

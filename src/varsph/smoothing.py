@@ -83,7 +83,7 @@ class Smoothing:
         explicit pair list)."""
         if self.lists is None and "_released" in self.__dict__:
             domain, pos = self.__dict__.pop("_released")
-            self.lists = NeighbourLists.build(domain, pos, self.H[self.order])
+            self.lists = NeighbourLists.build(domain, pos, self.gather(self.H))
         return self.lists
 
     @property
@@ -123,15 +123,20 @@ def _z_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     return acc[0] + zt * w, acc[1] + zt * (d * w + g)
 
 
+_NO_DERIVATIVES = 1
+"""``opt`` of :func:`_zx_term`: the sums without their ``dW/dH`` columns."""
+
+
 @nb.njit(inline="always")
 def _zx_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
-    """:func:`_z_term` for the weights ``z`` (row 0) and ``x`` (row 1); ``opt = 1`` leaves out
-    the derivative sums (columns 1 and 3 stay zero: fixed H needs none)."""
+    """:func:`_z_term` for the weights ``z`` (row 0) and ``x`` (row 1). With ``opt`` =
+    ``_NO_DERIVATIVES`` the derivative sums are left out (columns 1 and 3 stay zero: fixed H
+    needs none)."""
     q = np.sqrt(r2) * props[s, 2]
     w, g = w_qdw(q, kid, d)
     zt = props[t, 0]
     xt = props[t, 1]
-    if opt == 1:
+    if opt == _NO_DERIVATIVES:
         return acc[0] + zt * w, acc[1], acc[2] + xt * w, acc[3]
     g += d * w
     return acc[0] + zt * w, acc[1] + zt * g, acc[2] + xt * w, acc[3] + xt * g
@@ -150,8 +155,8 @@ def _z_pass(kid: int, d: int):
 
 @cache
 def _zx_pass(kid: int, d: int, opt: int = 0):
-    """The compiled :func:`_zx_term` pass (see :func:`_z_pass`; ``opt = 1``: no derivative
-    sums)."""
+    """The compiled :func:`_zx_term` pass (see :func:`_z_pass`; ``opt = _NO_DERIVATIVES``: no
+    derivative sums)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, props, out, active, nt):
         gather_with(_zx_term, (0.0, 0.0, 0.0, 0.0), off, nbr, pos, length, inv_length, props,
@@ -196,7 +201,7 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
         out = np.zeros((n, 2 * nw)) if active is not None else np.empty((n, 2 * nw))
     act = np.empty(0, dtype=np.bool_) if active is None else active
     run = (_z_pass(int(kernel_id), int(d)) if x is None
-           else _zx_pass(int(kernel_id), int(d), 0 if derivatives else 1))
+           else _zx_pass(int(kernel_id), int(d), 0 if derivatives else _NO_DERIVATIVES))
     run(lists.off, lists.nbr, lists.pos, lists.length, lists.inv_length, props, out, act,
         n_threads())
     W0, _, dW0 = kernel_all(0.0, 1.0, int(kernel_id), int(d))  # the self term at H = 1
@@ -389,9 +394,9 @@ def resum(sm: Smoothing, x: np.ndarray, z: np.ndarray, kernel_id: int, d: int,
     (SPEC §3.2). With ``fixed=True`` (H not tied to the particles) ``Omega = 1``, ``psi = 0``."""
     lists = sm.neighbour_lists()
     o = sm.order
-    H = take_rows(sm.H, o)
-    S = list_sums(lists, H, take_rows(np.asarray(z, dtype=np.float64), o),
-                  take_rows(np.asarray(x, dtype=np.float64), o), kernel_id, d,
+    H = sm.gather(sm.H)
+    S = list_sums(lists, H, sm.gather(np.asarray(z, dtype=np.float64)),
+                  sm.gather(np.asarray(x, dtype=np.float64)), kernel_id, d,
                   derivatives=not fixed)
     return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, 0, fixed, o, lists)
 
