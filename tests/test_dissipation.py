@@ -78,3 +78,32 @@ def test_bad_dissipation_settings():
         Dissipation(alpha_min=0.5, alpha_max=0.2)
     with pytest.raises(ConfigError, match="alpha_u must be"):
         Dissipation(alpha_u=-1.0)
+
+
+@pytest.mark.parametrize("dissipation", [None, {"alpha_u": 0.0}], ids=["ideal", "no_conduction"])
+def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation):
+    """The force pass compiled without the dissipation terms that are off (no dissipation; no
+    conduction) gives the rates of the full term, whose left-out parts are exact zeros."""
+    from varsph import newtonian
+
+    base = _blob(3, "mass")
+    s = base.state
+    sim = varsph.Simulation.from_arrays(s.positions, s.velocities, s.masses, base.internal_energy,
+                                        dimension=3, dissipation=dissipation)
+    if dissipation is not None:
+        sim.state.alpha = s.alpha
+    fast = sim.rates()
+    chosen = []
+    full = newtonian._force_pass
+
+    def always_full(kid, d, opt):
+        chosen.append(opt)
+        return full(kid, d, newtonian._DISSIPATIVE)
+
+    monkeypatch.setattr(newtonian, "_force_pass", always_full)
+    sim.invalidate()
+    ref = sim.rates()
+    assert chosen == [newtonian._IDEAL if dissipation is None else newtonian._VISCOUS]
+    scale = np.abs(ref.acceleration).max()
+    assert np.abs(fast.acceleration - ref.acceleration).max() < 1e-13 * scale
+    assert np.abs(fast.du_dt - ref.du_dt).max() < 1e-13 * np.abs(ref.du_dt).max()

@@ -200,12 +200,12 @@ def test_neighbour_lists_over_many_row_blocks(periodic):
     x = rng.random((n, 3)) * box
     R = rng.uniform(0.5, 1.0, n) * 0.09
     dom = Domain(3, box=box, periodic=per)
+    assert int(np.floor(box[1] / R.max())) > 2 * _YBLOCK  # (the case: several row blocks)
     ref = brute_force_pairs(dom, x, R)
     both = ref | {(j, i) for i, j in ref}
     o = spatial_order(dom, x, float(R.max()))
     for xs, Rs, perm in ((x, R, np.arange(n)), (x[o], R[o], o)):
         lists = NeighbourLists.build(dom, np.ascontiguousarray(xs), Rs)
-        assert int(np.floor(box[1] / R.max())) > 2 * _YBLOCK
         entries = {(int(perm[s]), int(perm[t])) for s in range(n)
                    for t in lists.nbr[lists.off[s]:lists.off[s + 1]]}
         assert len(entries) == lists.nbr.size and entries == both
