@@ -114,15 +114,20 @@ def test_neighbour_lists_hold_each_pair_both_ways(case, shrink):
 @pytest.mark.parametrize("d", [1, 2, 3])
 @pytest.mark.parametrize("periodic", [True, False, "mixed"])
 @pytest.mark.parametrize("threads", [1, 2])
-def test_neighbour_lists_in_cell_order(d, periodic, threads):
-    """Positions already in the binning's cell order take the branch-free fill (each slot's
-    rejected candidates overwritten by later writes of the same thread); with isolated
+@pytest.mark.parametrize("margin", [1.05, 0.01])
+def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, monkeypatch):
+    """Positions already in the binning's cell order take the fill without a count (each
+    thread appends to its own region, with rejected candidates overwritten by the next write;
+    ``margin`` 0.01: every region runs short and is grown); with isolated
     particles (empty lists, also at the end of a thread's range) and clumps, on 1 and 2
     threads, the lists are exactly the brute-force pairs both ways, in the same order for any
     thread count."""
     import numba
 
+    from varsph import neighbours
     from varsph.neighbours import spatial_order
+
+    monkeypatch.setattr(neighbours, "_REGION_MARGIN", margin)
 
     rng = np.random.default_rng(7 * d + threads)
     per = [k % 2 == 0 for k in range(d)] if periodic == "mixed" else periodic

@@ -348,22 +348,33 @@ def _is_neighbour(x, y, z, sR2, t, s, x0, y0, z0, shx, shy, shz, Rs2):
     return (dx * dx + dy * dy + dz * dz < max(Rs2, sR2[t])) & (t != s)
 
 
-@nb.njit(cache=True, parallel=True, fastmath={"nsz"})
-def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, nt):
-    """Count (``fill=False``: ``off[s + 1]`` = the number of neighbours of slot ``s``) or write
-    (``fill=True``) every slot's neighbours ``t != s`` with ``r**2 < max(R_s, R_t)**2``.
+_COUNT, _WRITE, _APPEND = 0, 1, 2
+"""Modes of :func:`_slot_lists`: count the neighbours, write the counted lists, or write
+the lists of an identity order into per-thread regions without counting first."""
 
-    Slots are the cell order of ``sp``/``sR2``; the lists are those of the particles
-    ``order[s]``, written at ``nbr[off[order[s]]:...]`` as ``order[t]`` (uint32). The candidates
-    of a slot are, in each row range of adjacent cells, those within ``max(R)`` along axis 0
-    (slots are by axis 0 inside a cell: :func:`_sort_cells`). Threads take contiguous ranges
-    of cells. When ``order`` is the identity the fill is branch-free: the
-    tests of a row range go to a small buffer (a loop that vectorises), then every candidate is
-    written at the slot's next free entry, which advances only for a neighbour, so a rejected
-    candidate is overwritten by the next write; past a list's end it lands on a later slot's
-    first entry, written later by the same thread (``nbr`` has one spare entry at the end).
-    The slots from the last non-empty list of a thread's range on, and every slot when
-    ``order`` is not the identity, write only their neighbours.
+
+@nb.njit(cache=True, parallel=True, fastmath={"nsz"})
+def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, stride, state,
+                nt):
+    """Find every slot's neighbours ``t != s`` with ``r**2 < max(R_s, R_t)**2``.
+
+    Slots are the cell order of ``sp``/``sR2``. The candidates of a slot are, in each row range
+    of adjacent cells, those within ``max(R)`` along axis 0 (slots are by axis 0 inside a cell:
+    :func:`_sort_cells`). Threads take contiguous ranges of cells (``state`` has a row per
+    thread). ``mode``:
+
+    * ``_COUNT``: ``off[order[s] + 1]`` = the number of neighbours, for the slots of the cells
+      ``c`` with ``c % stride == 0``; ``state[th] = (neighbours, slots)`` counted by thread
+      ``th``.
+    * ``_WRITE``: the lists of the particles ``order[s]``, at ``nbr[off[order[s]]:...]`` as
+      ``order[t]`` (``off`` from a full count).
+    * ``_APPEND`` (``order`` the identity): thread ``th`` appends its slots' lists to its region
+      of ``nbr``, from slot ``state[th, 0]`` at entry ``state[th, 1]`` until its range is done
+      or the region (ending at entry ``state[th, 2]``) could overflow with the next slot; it
+      leaves the next slot and entry there, and ``off[s + 1]`` = slot ``s``'s length. The write
+      is branch-free: the tests of a row range go to a small buffer (a loop that vectorises),
+      then every candidate is written at the next free entry, which advances only for a
+      neighbour, so a rejected candidate is overwritten by the next write.
     """
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
     ncells = nx * ny * nz
@@ -371,11 +382,6 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
     y = sp[1]
     z = sp[2]
     n = order.size
-    ident = True
-    for s in range(n):
-        if order[s] != s:
-            ident = False
-            break
     maxrow = 0
     for c in range(ncells):
         maxrow = max(maxrow, start[c + 1] - start[c])
@@ -394,28 +400,30 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
         plo = np.empty(27 * 3, dtype=np.uint64)
         phi = np.empty(27 * 3, dtype=np.uint64)
         buf = np.empty(maxrow, dtype=np.uint8)
-        # the slots from the range's last non-empty list on write only their neighbours: their
-        # spill would reach the next range (identity order: slot s's list is particle s's)
-        last = start[c0]
-        for s in range(start[c1] - 1, start[c0] - 1, -1) if fill else range(0):
-            if off[s + 1] > off[s]:
-                last = s
-                break
+        first = state[th, 0] if mode == _APPEND else 0
+        w = state[th, 1] if mode == _APPEND else 0
+        end = state[th, 2] if mode == _APPEND else 0
+        found = 0
+        slots = 0
+        stop = False
         for c in range(c0, c1):
             s0 = start[c]
             s1 = start[c + 1]
-            if s0 == s1:
+            if s1 <= first or s0 == s1 or (mode == _COUNT and c % stride):
                 continue
             m = _segments(c, start, ncell, periodic, length, seg)
             for g in range(m):
                 plo[g] = np.uint64(seg[g, 0])
                 phi[g] = np.uint64(seg[g, 0])
-            for s in range(s0, s1):
+            for s in range(max(s0, first), s1):
+                if mode == _APPEND and w + m * maxrow > end:  # (a bound of the slot's writes)
+                    first = s
+                    stop = True
+                    break
                 a = order[s]
                 Rs2 = sR2[s]
                 us = np.uint64(s)
-                w = off[a]
-                safe = fill and (s >= last or not ident)
+                ws = off[a] if mode == _WRITE else w
                 cnt = 0
                 x0 = x[s]
                 y0 = y[s]
@@ -427,37 +435,127 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, fill, 
                     xs = x0 - shx
                     # the candidates with |x_t - x_s| <= R_max: a row range is sorted by x and
                     # a cell's slots come by x, so both ends only move forward
-                    end = np.uint64(seg[g, 1])
-                    while plo[g] < end and x[plo[g]] < xs - Rmax:
+                    rend = np.uint64(seg[g, 1])
+                    while plo[g] < rend and x[plo[g]] < xs - Rmax:
                         plo[g] += 1
-                    while phi[g] < end and x[phi[g]] <= xs + Rmax:
+                    while phi[g] < rend and x[phi[g]] <= xs + Rmax:
                         phi[g] += 1
                     lo = plo[g]
                     ln = phi[g] - lo
                     # whole blocks of _PAD (sp and sR2 are padded; the block's tail is masked)
                     lnp = (ln + np.uint64(_PAD - 1)) & ~np.uint64(_PAD - 1)
                     # unsigned slots: no negative-index wrap, so the loops vectorise
-                    if not fill:
+                    if mode == _COUNT:
                         for j in range(lnp):
                             t = lo + j
                             cnt += (_is_neighbour(x, y, z, sR2, t, us, x0, y0, z0, shx, shy, shz,
                                                   Rs2) & (j < ln))
-                        continue
-                    if safe:
+                    elif mode == _WRITE:
                         for j in range(ln):
                             t = lo + j
                             if _is_neighbour(x, y, z, sR2, t, us, x0, y0, z0, shx, shy, shz, Rs2):
-                                nbr[w] = order[t]
-                                w += 1
-                        continue
-                    for j in range(lnp):
-                        t = lo + j
-                        buf[j] = _is_neighbour(x, y, z, sR2, t, us, x0, y0, z0, shx, shy, shz, Rs2)
-                    for j in range(ln):
-                        nbr[w] = lo + j
-                        w += buf[j]
-                if not fill:
+                                nbr[ws + cnt] = order[t]
+                                cnt += 1
+                    else:
+                        for j in range(lnp):
+                            t = lo + j
+                            buf[j] = _is_neighbour(x, y, z, sR2, t, us, x0, y0, z0, shx, shy,
+                                                   shz, Rs2)
+                        for j in range(ln):
+                            nbr[w] = lo + j
+                            w += buf[j]
+                if mode == _APPEND:
+                    off[s + 1] = w - ws
+                elif mode == _COUNT:
                     off[a + 1] = cnt
+                    found += cnt
+                    slots += 1
+            if stop:
+                break
+        if mode == _APPEND:
+            state[th, 0] = first if stop else n
+            state[th, 1] = w
+        elif mode == _COUNT:
+            state[th, 0] = found
+            state[th, 1] = slots
+
+
+@nb.njit(cache=True)
+def _is_identity(order):
+    for s in range(order.size):
+        if order[s] != s:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _join_regions(nbr, state, base):
+    """Move the filled part of each thread's region (``base[th]`` to ``state[th, 1]``) down
+    to follow the previous one (a forward copy: no region starts below its destination);
+    returns the number of entries."""
+    w = 0
+    for th in range(base.size):
+        src = base[th]
+        for k in range(state[th, 1] - src):
+            nbr[w + k] = nbr[src + k]
+        w += state[th, 1] - src
+    return w
+
+
+_REGION_MARGIN = 1.05
+"""Size of a thread's region of the lists (:func:`_append_lists`) over the neighbours
+expected from its sampled cells: a region that runs short is grown (one copy of it)."""
+
+
+def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
+    """The lists of an identity ``order`` through :func:`_slot_lists` ``_APPEND``, without a
+    counting pass: each thread's region is sized from the neighbours of a sample of its cells
+    (times ``_REGION_MARGIN``), grown (the filled part copied) when it runs short, and the
+    regions joined in the end."""
+    n = order.size
+    ncells = start.size - 1
+    off = np.zeros(n + 1, dtype=np.int64)
+    state = np.zeros((nt, 3), dtype=np.int64)
+    # (about 1000 slots of each thread's range sampled; an odd stride, against aliasing
+    # with a lattice's rows)
+    stride = max(1, n // (1000 * nt)) | 1
+    _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, np.empty(0, np.uint32),
+                _COUNT, stride, state, nt)
+    chunk = (ncells + nt - 1) // nt
+    first = start[np.minimum(np.arange(nt) * chunk, ncells)]
+    slots = start[np.minimum((np.arange(nt) + 1) * chunk, ncells)] - first
+    mean = state[:, 0].sum() / max(1, state[:, 1].sum())
+    per = np.where(state[:, 1] > 0, state[:, 0] / np.maximum(state[:, 1], 1), mean)
+    # (a bound of one slot's writes, which a region keeps free: see _slot_lists)
+    spare = 9 * (3 * int(np.diff(start).max()) + _PAD) * 3
+    need = (_REGION_MARGIN * per * slots).astype(np.int64) + spare
+    base = np.concatenate([[0], np.cumsum(need)[:-1]]).astype(np.int64)
+    nbr = np.empty(int(need.sum()), dtype=np.uint32)
+    state[:, 0] = first
+    state[:, 1] = base
+    state[:, 2] = base + need
+    while True:
+        _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, _APPEND, 1, state,
+                    nt)
+        short = state[:, 0] < n
+        if not short.any():
+            break
+        # grow the regions that ran short to their filled part's rate over all their slots
+        done = np.maximum(state[:, 0] - first, 1)
+        filled = state[:, 1] - base
+        need = np.where(short, (1.1 * filled / done * slots).astype(np.int64) + 2 * spare,
+                        need)
+        new_base = np.concatenate([[0], np.cumsum(need)[:-1]]).astype(np.int64)
+        grown = np.empty(int(need.sum()), dtype=np.uint32)
+        for th in range(nt):
+            grown[new_base[th]:new_base[th] + filled[th]] = nbr[base[th]:state[th, 1]]
+        nbr, base = grown, new_base
+        state[:, 1] = base + filled
+        state[:, 2] = base + need
+    m = _join_regions(nbr, state, base)
+    np.cumsum(off, out=off)
+    nbr.resize(m, refcheck=False)  # (nothing else refers to it: its memory shrinks in place)
+    return off, nbr
 
 
 @nb.njit(cache=True)
@@ -569,12 +667,12 @@ def neighbour_lists(domain: Domain, positions: np.ndarray,
     of particle ``s`` (``off`` int64 ``(N + 1,)``, ``nbr`` uint32; each pair in both lists).
 
     Arguments as for :func:`find_pairs`. Particles are binned into cells at least ``max(R)``
-    wide and each particle scans the cells adjacent to its own, in parallel over cells: one
-    pass counts, one writes the lists. Time and memory are O(N) for a bounded neighbour number,
-    and no pair list is made. Positions already in the order of this binning
-    (:func:`spatial_order` with ``cell_size = max(R)``) are written fastest (each list in
-    cell order); in a periodic box with fewer than 3 cells along an axis the pairs are found
-    with an explicit cell stencil instead.
+    wide and each particle scans the cells adjacent to its own, in parallel over cells. Time
+    and memory are O(N) for a bounded neighbour number, and no pair list is made. Positions
+    already in the order of this binning (:func:`spatial_order` with ``cell_size = max(R)``)
+    are written fastest, in one pass without a count (each list in cell order); other orders
+    take a counting pass and a write pass. In a periodic box with fewer than 3 cells along an
+    axis the pairs are found with an explicit cell stencil instead.
     """
     pos, R, per3, length3 = _checked(domain, positions, radius)
     n, d = pos.shape
@@ -586,18 +684,16 @@ def neighbour_lists(domain: Domain, positions: np.ndarray,
     sp, sR2 = _gather(pos, R, order)
     nt = n_threads()
     if np.all((per3 == 0) | (ncell3 >= 3)):
+        if _is_identity(order):
+            return _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt)
         off = np.zeros(n + 1, dtype=np.int64)
+        state = np.zeros((nt, 3), dtype=np.int64)
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, np.empty(0, np.uint32),
-                    False, nt)
+                    _COUNT, 1, state, nt)
         np.cumsum(off, out=off)
-        nbr = np.empty(off[-1] + 1, dtype=np.uint32)  # (+1: the fill's spare entry)
-        _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, True, nt)
-        # (dropping the spare in place keeps nbr the owner of its memory: compaction can then
-        # shrink it, see NeighbourLists.compact)
-        try:
-            nbr.resize(int(off[-1]))
-        except ValueError:  # (another reference, e.g. a debugger's: a view then)
-            nbr = nbr[:-1]
+        nbr = np.empty(off[-1], dtype=np.uint32)
+        _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, _WRITE, 1, state,
+                    nt)
         return off, nbr
     # small periodic boxes (fewer than 3 cells along an axis): explicit stencil, minimum image,
     # each pair once, then the lists
