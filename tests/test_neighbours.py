@@ -115,19 +115,24 @@ def test_neighbour_lists_hold_each_pair_both_ways(case, shrink):
 @pytest.mark.parametrize("periodic", [True, False, "mixed"])
 @pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("margin", [1.05, 0.01])
-def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, monkeypatch):
+@pytest.mark.parametrize("vector", [True, False])
+def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, vector, monkeypatch):
     """Positions already in the binning's cell order take the fill without a count (each
-    thread appends to its own region, with rejected candidates overwritten by the next write;
-    ``margin`` 0.01: every region runs short and is grown); with isolated
-    particles (empty lists, also at the end of a thread's range) and clumps, on 1 and 2
-    threads, the lists are exactly the brute-force pairs both ways, in the same order for any
-    thread count."""
+    thread appends to its own region; ``margin`` 0.01: every region runs short and is grown),
+    through the compress-store blocks (``vector``, where the CPU has them) or the portable
+    loops (rejected candidates overwritten by the next write); with isolated particles (empty
+    lists, also at the end of a thread's range) and clumps, on 1 and 2 threads, the lists are
+    exactly the brute-force pairs both ways, in the same order for any thread count."""
     import numba
 
     from varsph import neighbours
     from varsph.neighbours import spatial_order
+    from varsph.simd import COMPRESS_STORE
 
+    if vector and not COMPRESS_STORE:
+        pytest.skip("the CPU has no compress-store (AVX-512 F and VL)")
     monkeypatch.setattr(neighbours, "_REGION_MARGIN", margin)
+    monkeypatch.setattr(neighbours, "_COMPRESS", vector)
 
     rng = np.random.default_rng(7 * d + threads)
     per = [k % 2 == 0 for k in range(d)] if periodic == "mixed" else periodic
@@ -214,3 +219,34 @@ def test_neighbour_lists_over_many_row_blocks(periodic):
         entries = {(int(perm[s]), int(perm[t])) for s in range(n)
                    for t in lists.nbr[lists.off[s]:lists.off[s + 1]]}
         assert len(entries) == lists.nbr.size and entries == both
+
+
+def test_compress_store_lists_equal_the_portable_ones(monkeypatch):
+    """The vector fill (:func:`varsph.simd.neighbours8`) and the portable loops give the same
+    lists in the same order, bit for bit: on a lattice with pairs at exactly r = R (across
+    the periodic boundary too) and on random points with unequal radii, in 1-D to 3-D."""
+    from varsph import neighbours
+    from varsph.neighbours import neighbour_lists, spatial_order
+    from varsph.simd import COMPRESS_STORE
+
+    if not COMPRESS_STORE:
+        pytest.skip("the CPU has no compress-store (AVX-512 F and VL)")
+    rng = np.random.default_rng(11)
+    cases = []
+    for d, n, R in ((1, 64, 0.125), (2, 32, 0.125), (3, 16, 0.25)):  # (exact: r = R at ties)
+        side = (np.arange(n) / n,) * d
+        cases.append((d, np.stack([g.ravel() for g in np.meshgrid(*side, indexing="ij")], axis=1),
+                      np.full(n**d, R)))
+    for d in (1, 2, 3):
+        n = 2000
+        cases.append((d, rng.random((n, d)), rng.uniform(0.3, 1.0, n) * 2.5 * n ** (-1.0 / d)))
+    for d, x, R in cases:
+        dom = Domain(d, box=[1.0] * d, periodic=True)
+        x = np.ascontiguousarray(x[spatial_order(dom, x, float(R.max()))])
+        got = {}
+        for vector in (True, False):
+            monkeypatch.setattr(neighbours, "_COMPRESS", vector)
+            got[vector] = neighbour_lists(dom, x, R)
+        assert got[True][1].size > 0
+        assert np.array_equal(got[True][0], got[False][0])
+        assert np.array_equal(got[True][1], got[False][1])

@@ -18,6 +18,7 @@ import numpy as np
 
 from .domain import Domain, nearest_image
 from .errors import StateError
+from .simd import COMPRESS_STORE, neighbours8
 from .threads import n_threads
 
 _CELL_MARGIN = 1e-7
@@ -355,7 +356,7 @@ the lists of an identity order into per-thread regions without counting first.""
 
 @nb.njit(cache=True, parallel=True, fastmath={"nsz"})
 def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, stride, state,
-                nt):
+                vec, nt):
     """Find every slot's neighbours ``t != s`` with ``r**2 < max(R_s, R_t)**2``.
 
     Slots are the cell order of ``sp``/``sR2``. The candidates of a slot are, in each row range
@@ -371,10 +372,12 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, 
     * ``_APPEND`` (``order`` the identity): thread ``th`` appends its slots' lists to its region
       of ``nbr``, from slot ``state[th, 0]`` at entry ``state[th, 1]`` until its range is done
       or the region (ending at entry ``state[th, 2]``) could overflow with the next slot; it
-      leaves the next slot and entry there, and ``off[s + 1]`` = slot ``s``'s length. The write
-      is branch-free: the tests of a row range go to a small buffer (a loop that vectorises),
-      then every candidate is written at the next free entry, which advances only for a
-      neighbour, so a rejected candidate is overwritten by the next write.
+      leaves the next slot and entry there, and ``off[s + 1]`` = slot ``s``'s length. With
+      ``vec`` (:data:`varsph.simd.COMPRESS_STORE`) each block of 8 candidates is tested and
+      its neighbours written in vector code (:func:`varsph.simd.neighbours8`). Without, the
+      write is branch-free: the tests of a row range go to a small buffer (a loop that
+      vectorises), then every candidate is written at the next free entry, which advances
+      only for a neighbour, so a rejected candidate is overwritten by the next write.
     """
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
     ncells = nx * ny * nz
@@ -456,6 +459,10 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, 
                             if _is_neighbour(x, y, z, sR2, t, us, x0, y0, z0, shx, shy, shz, Rs2):
                                 nbr[ws + cnt] = order[t]
                                 cnt += 1
+                    elif vec:
+                        for b in range(0, ln, 8):
+                            w += neighbours8(x, y, z, sR2, lo + b, ln - b, x0, y0, z0, shx, shy,
+                                             shz, Rs2, us, nbr, w)
                     else:
                         for j in range(lnp):
                             t = lo + j
@@ -496,11 +503,16 @@ def _join_regions(nbr, state, base):
     w = 0
     for th in range(base.size):
         src = base[th]
-        for k in range(state[th, 1] - src):
-            nbr[w + k] = nbr[src + k]
+        if src != w:  # (the first region is in place)
+            for k in range(state[th, 1] - src):
+                nbr[w + k] = nbr[src + k]
         w += state[th, 1] - src
     return w
 
+
+_COMPRESS = COMPRESS_STORE
+"""Write the lists with :func:`varsph.simd.neighbours8` (the target has a compress-store);
+else the portable loops (the same lists)."""
 
 _REGION_MARGIN = 1.05
 """Size of a thread's region of the lists (:func:`_append_lists`) over the neighbours
@@ -520,7 +532,7 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
     # with a lattice's rows)
     stride = max(1, n // (1000 * nt)) | 1
     _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, np.empty(0, np.uint32),
-                _COUNT, stride, state, nt)
+                _COUNT, stride, state, False, nt)
     chunk = (ncells + nt - 1) // nt
     first = start[np.minimum(np.arange(nt) * chunk, ncells)]
     slots = start[np.minimum((np.arange(nt) + 1) * chunk, ncells)] - first
@@ -536,7 +548,7 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
     state[:, 2] = base + need
     while True:
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, _APPEND, 1, state,
-                    nt)
+                    _COMPRESS, nt)
         short = state[:, 0] < n
         if not short.any():
             break
@@ -689,11 +701,11 @@ def neighbour_lists(domain: Domain, positions: np.ndarray,
         off = np.zeros(n + 1, dtype=np.int64)
         state = np.zeros((nt, 3), dtype=np.int64)
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, np.empty(0, np.uint32),
-                    _COUNT, 1, state, nt)
+                    _COUNT, 1, state, False, nt)
         np.cumsum(off, out=off)
         nbr = np.empty(off[-1], dtype=np.uint32)
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, _WRITE, 1, state,
-                    nt)
+                    False, nt)
         return off, nbr
     # small periodic boxes (fewer than 3 cells along an axis): explicit stencil, minimum image,
     # each pair once, then the lists

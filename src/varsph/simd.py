@@ -1,0 +1,101 @@
+"""Vector code the compiler does not find by itself: the list search's test of 8 consecutive
+candidate slots with their neighbours' indices compress-stored (``llvm.masked.compressstore``,
+one ``vpcompressd`` with AVX-512).
+
+:data:`COMPRESS_STORE` says whether the compiled code's target has the instruction; without it
+LLVM expands the intrinsic into scalar code, slower than the portable loops, which the callers
+then use instead. This module knows no physics.
+"""
+
+from __future__ import annotations
+
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+_LANES = 8
+
+
+def _target_has_compress_store() -> bool:
+    """Whether numba compiles for a CPU with AVX-512 F and VL (the features it compiles for:
+    ``NUMBA_CPU_FEATURES`` when set, else the host's, as numba itself decides)."""
+    import llvmlite.binding as llvm
+    from numba.core import config
+
+    features = config.CPU_FEATURES
+    if features is None:
+        features = llvm.get_host_cpu_features().flatten()
+    flags = set(features.split(","))
+    return {"+avx512f", "+avx512vl"} <= flags
+
+
+COMPRESS_STORE: bool = _target_has_compress_store()
+"""The compiled code's target has a compress-store instruction (AVX-512 F and VL)."""
+
+
+@intrinsic
+def neighbours8(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out, w):
+    """Test the slots ``t = lo .. lo + 7`` (``t - lo < valid``, ``t != s``) with
+    ``((x0 - x[t]) - shx)**2 + ((y0 - y[t]) - shy)**2 + ((z0 - z[t]) - shz)**2 <
+    max(Rs2, r2[t])`` (the same operations as the scalar test, in the same order, no fused
+    multiply-add: the same results), write the passing ``t`` (uint32) to ``out[w:]`` in order
+    and return their number. ``x``, ``y``, ``z``, ``r2`` are contiguous float64 arrays readable
+    up to ``lo + 7``; ``out`` (uint32, contiguous) needs room for ``valid`` entries from ``w``;
+    slots are below 2**31."""
+    arr = (x, y, z, r2)
+    if not all(isinstance(a, types.Array) and a.dtype == types.float64 for a in arr):
+        return None
+    if not (isinstance(out, types.Array) and out.dtype == types.uint32):
+        return None
+    sig = types.int64(x, y, z, r2, types.int64, types.int64, types.float64, types.float64,
+                      types.float64, types.float64, types.float64, types.float64, types.float64,
+                      types.int64, out, types.int64)
+
+    def codegen(context, builder, signature, args):
+        ax, ay, az, ar, lo_, nv, x0_, y0_, z0_, sx, sy, sz, R2, s_, aout, w_ = args
+        f64 = ir.DoubleType()
+        i32 = ir.IntType(32)
+        v8d = ir.VectorType(f64, _LANES)
+        v8i = ir.VectorType(i32, _LANES)
+
+        def splat(value, vt):
+            undef = ir.Constant(vt, ir.Undefined)
+            v = builder.insert_element(undef, value, ir.Constant(i32, 0))
+            return builder.shuffle_vector(v, undef, ir.Constant(v8i, [0] * _LANES))
+
+        def load8(k, a):
+            data = context.make_array(signature.args[k])(context, builder, a).data
+            ld = builder.load(builder.bitcast(builder.gep(data, [lo_]), v8d.as_pointer()))
+            ld.align = 8
+            return ld
+
+        def sep(c0, k, a, sh):  # (c0 - c[t]) - shift
+            return builder.fsub(builder.fsub(splat(c0, v8d), load8(k, a)), splat(sh, v8d))
+
+        dx = sep(x0_, 0, ax, sx)
+        dy = sep(y0_, 1, ay, sy)
+        dz = sep(z0_, 2, az, sz)
+        d2 = builder.fadd(builder.fadd(builder.fmul(dx, dx), builder.fmul(dy, dy)),
+                          builder.fmul(dz, dz))
+        rs = splat(R2, v8d)
+        rt = load8(3, ar)
+        rmax = builder.select(builder.fcmp_ordered(">", rs, rt), rs, rt)
+        lane = ir.Constant(v8i, list(range(_LANES)))
+        idx = builder.add(splat(builder.trunc(lo_, i32), v8i), lane)
+        mask = builder.and_(
+            builder.and_(builder.fcmp_ordered("<", d2, rmax),
+                         builder.icmp_signed("<", lane, splat(builder.trunc(nv, i32), v8i))),
+            builder.icmp_unsigned("!=", idx, splat(builder.trunc(s_, i32), v8i)))
+        dst = builder.gep(context.make_array(signature.args[14])(context, builder, aout).data,
+                          [w_])
+        store = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.VoidType(), [v8i, dst.type, mask.type]),
+            "llvm.masked.compressstore.v8i32")
+        builder.call(store, [idx, dst, mask])
+        i8 = ir.IntType(8)
+        popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
+                                                  "llvm.ctpop.i8")
+        return builder.zext(builder.call(popcount, [builder.bitcast(mask, i8)]), ir.IntType(64))
+
+    return sig, codegen
