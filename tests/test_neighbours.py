@@ -119,18 +119,15 @@ def test_neighbour_lists_hold_each_pair_both_ways(case, shrink):
 def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, vector, monkeypatch):
     """Positions already in the binning's cell order take the fill without a count (each
     thread appends to its own region; ``margin`` 0.01: every region runs short and is grown),
-    through the compress-store blocks (``vector``, where the CPU has them) or the portable
-    loops (rejected candidates overwritten by the next write); with isolated particles (empty
-    lists, also at the end of a thread's range) and clumps, on 1 and 2 threads, the lists are
-    exactly the brute-force pairs both ways, in the same order for any thread count."""
+    through the compress-store blocks (``vector``; on a CPU without the instruction LLVM
+    emulates it) or the portable loops (rejected candidates overwritten by the next write);
+    with isolated particles (empty lists, also at the end of a thread's range) and clumps, on
+    1 and 2 threads, the lists are exactly the brute-force pairs both ways, in the same order
+    for any thread count."""
     import numba
 
     from varsph import neighbours
     from varsph.neighbours import spatial_order
-    from varsph.simd import COMPRESS_STORE
-
-    if vector and not COMPRESS_STORE:
-        pytest.skip("the CPU has no compress-store (AVX-512 F and VL)")
     monkeypatch.setattr(neighbours, "_REGION_MARGIN", margin)
     monkeypatch.setattr(neighbours, "_COMPRESS", vector)
 
@@ -222,15 +219,13 @@ def test_neighbour_lists_over_many_row_blocks(periodic):
 
 
 def test_compress_store_lists_equal_the_portable_ones(monkeypatch):
-    """The vector fill (:func:`varsph.simd.neighbours8`) and the portable loops give the same
-    lists in the same order, bit for bit: on a lattice with pairs at exactly r = R (across
-    the periodic boundary too) and on random points with unequal radii, in 1-D to 3-D."""
+    """The vector fill (:func:`varsph.simd.neighbours8`) and compaction
+    (:func:`varsph.simd.compress8`) and the portable loops give the same lists in the same
+    order, bit for bit (on a CPU without compress-store too: LLVM emulates it): on a lattice
+    with pairs at exactly r = R (across the periodic boundary too) and on random points with
+    unequal radii, in 1-D to 3-D."""
     from varsph import neighbours
-    from varsph.neighbours import neighbour_lists, spatial_order
-    from varsph.simd import COMPRESS_STORE
-
-    if not COMPRESS_STORE:
-        pytest.skip("the CPU has no compress-store (AVX-512 F and VL)")
+    from varsph.neighbours import spatial_order
     rng = np.random.default_rng(11)
     cases = []
     for d, n, R in ((1, 64, 0.125), (2, 32, 0.125), (3, 16, 0.25)):  # (exact: r = R at ties)
@@ -246,7 +241,10 @@ def test_compress_store_lists_equal_the_portable_ones(monkeypatch):
         got = {}
         for vector in (True, False):
             monkeypatch.setattr(neighbours, "_COMPRESS", vector)
-            got[vector] = neighbour_lists(dom, x, R)
-        assert got[True][1].size > 0
-        assert np.array_equal(got[True][0], got[False][0])
-        assert np.array_equal(got[True][1], got[False][1])
+            lists = NeighbourLists.build(dom, x, R)
+            full = (lists.off.copy(), lists.nbr.copy())
+            lists.compact(dom, 0.8 * R)  # (the compaction's blocks of 8 and its scalar rest)
+            got[vector] = full + (lists.off, lists.nbr)
+        assert 0 < got[True][3].size < got[True][1].size
+        for a, b in zip(got[True], got[False], strict=True):
+            assert np.array_equal(a, b)

@@ -18,7 +18,7 @@ import numpy as np
 
 from .domain import Domain, nearest_image
 from .errors import StateError
-from .simd import COMPRESS_STORE, neighbours8
+from .simd import COMPRESS_STORE, compress8, neighbours8
 from .threads import n_threads
 
 _CELL_MARGIN = 1e-7
@@ -794,18 +794,21 @@ def pairs_from_csr(off: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 @nb.njit(cache=True, parallel=True, fastmath={"nsz"})
-def _csr_keep(off, nbr, pos, length, inv_length, R, kept, ends, nt):
+def _csr_keep(off, nbr, pos, length, inv_length, R, kept, ends, vec, nt):
     """Compact the lists of each thread's contiguous slot range to the front of that range, in
     place (a list's entries only move down); ``kept[s]`` is slot ``s``'s new length and
     ``ends[th]`` where thread ``th``'s kept entries end. The tests of a list go to a buffer (a
-    loop that vectorises), then the list is compacted without branches."""
+    loop that vectorises), then the list is compacted: with ``vec``
+    (:data:`varsph.simd.COMPRESS_STORE`) in blocks of 8 (:func:`varsph.simd.compress8`),
+    else without branches, one entry at a time."""
     n = off.size - 1
+    total = nbr.size
     most = 0
     for s in range(n):
         most = max(most, off[s + 1] - off[s])
     chunk = (n + nt - 1) // nt
     for th in nb.prange(nt):
-        buf = np.empty(most, dtype=np.uint8)
+        buf = np.empty(most + 8, dtype=np.uint8)  # (+8: compress8 reads whole blocks)
         s0 = min(th * chunk, n)
         w = off[s0]
         for s in range(s0, min((th + 1) * chunk, n)):
@@ -823,7 +826,12 @@ def _csr_keep(off, nbr, pos, length, inv_length, R, kept, ends, nt):
                 Rm = max(Rs, R[t])
                 buf[j] = dx * dx + dy * dy + dz * dz < Rm * Rm
             w0 = w
-            for j in range(m):
+            j0 = np.uint64(0)
+            if vec:  # (whole blocks inside nbr; the rest below)
+                while j0 < m and k0 + j0 + np.uint64(8) <= total:
+                    w += compress8(nbr, k0 + j0, buf, j0, m - j0, nbr, w)
+                    j0 += np.uint64(8)
+            for j in range(j0, m):
                 nbr[w] = nbr[k0 + j]  # written always, kept if inside (w <= k0 + j: in place)
                 w += buf[j]
             kept[s] = w - w0
@@ -853,7 +861,7 @@ def compact_csr(off: np.ndarray, nbr: np.ndarray, pos: np.ndarray, length: np.nd
     kept = np.empty(off.size - 1, dtype=np.int64)
     ends = np.zeros(nt, dtype=np.int64)
     _csr_keep(off, nbr, pos, length, inv_length, np.ascontiguousarray(radius, dtype=np.float64),
-              kept, ends, nt)
+              kept, ends, _COMPRESS, nt)
     new_off = np.zeros(off.size, dtype=np.int64)
     np.cumsum(kept, out=new_off[1:])
     _csr_join(off, nbr, ends, new_off, nt)

@@ -99,3 +99,49 @@ def neighbours8(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs
         return builder.zext(builder.call(popcount, [builder.bitcast(mask, i8)]), ir.IntType(64))
 
     return sig, codegen
+
+
+@intrinsic
+def compress8(typingctx, values, k, flags, j, valid, out, w):
+    """Write the entries ``values[k + i]`` with ``flags[j + i] != 0``, ``i < min(valid, 8)``,
+    to ``out[w:]`` in order and return their number (uint32 ``values`` and ``out``, uint8
+    ``flags``, contiguous and readable up to ``k + 7`` and ``j + 7``). ``out`` may be
+    ``values`` with ``w <= k`` (the block is read before it is written)."""
+    if not (isinstance(values, types.Array) and values.dtype == types.uint32
+            and isinstance(out, types.Array) and out.dtype == types.uint32
+            and isinstance(flags, types.Array) and flags.dtype == types.uint8):
+        return None
+    sig = types.int64(values, types.int64, flags, types.int64, types.int64, out, types.int64)
+
+    def codegen(context, builder, signature, args):
+        avals, k_, aflags, j_, nv, aout, w_ = args
+        i8 = ir.IntType(8)
+        i32 = ir.IntType(32)
+        v8i = ir.VectorType(i32, _LANES)
+        v8b = ir.VectorType(i8, _LANES)
+        lane = ir.Constant(v8i, list(range(_LANES)))
+        undef = ir.Constant(v8i, ir.Undefined)
+        nv32 = builder.insert_element(undef, builder.trunc(nv, i32), ir.Constant(i32, 0))
+        live = builder.icmp_signed("<", lane, builder.shuffle_vector(
+            nv32, undef, ir.Constant(v8i, [0] * _LANES)))
+
+        def load8(k, a, at, vt):
+            data = context.make_array(signature.args[k])(context, builder, a).data
+            ld = builder.load(builder.bitcast(builder.gep(data, [at]), vt.as_pointer()))
+            ld.align = 1
+            return ld
+
+        vals = load8(0, avals, k_, v8i)
+        keep = builder.and_(builder.icmp_unsigned("!=", load8(2, aflags, j_, v8b),
+                                                  ir.Constant(v8b, None)), live)
+        dst = builder.gep(context.make_array(signature.args[5])(context, builder, aout).data,
+                          [w_])
+        store = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.VoidType(), [v8i, dst.type, keep.type]),
+            "llvm.masked.compressstore.v8i32")
+        builder.call(store, [vals, dst, keep])
+        popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
+                                                  "llvm.ctpop.i8")
+        return builder.zext(builder.call(popcount, [builder.bitcast(keep, i8)]), ir.IntType(64))
+
+    return sig, codegen

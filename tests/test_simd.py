@@ -1,0 +1,65 @@
+"""The vector intrinsics of the list search against plain numpy (on any CPU: without AVX-512
+LLVM emulates the compress-store)."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+import pytest
+
+from varsph.simd import compress8, neighbours8
+
+
+@nb.njit
+def _compress_all(values, flags, n, out):
+    w = 0
+    for b in range(0, n, 8):
+        w += compress8(values, b, flags, b, n - b, out, w)
+    return w
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 16, 1001])
+def test_compress8_keeps_the_flagged_entries_in_order(n):
+    """Blocks of 8 with a partial last one: the flagged entries, in order, into another array
+    and in place; entries past ``valid`` (readable, flagged) are not taken."""
+    rng = np.random.default_rng(n)
+    values = rng.integers(0, 2**32, n + 8, dtype=np.uint32)
+    flags = rng.integers(0, 3, n + 8).astype(np.uint8)
+    flags[n:] = 1
+    want = values[:n][flags[:n] != 0]
+    out = np.zeros(n + 8, dtype=np.uint32)
+    assert _compress_all(values, flags, n, out) == want.size
+    assert np.array_equal(out[:want.size], want)
+    inplace = values.copy()
+    assert _compress_all(inplace, flags, n, inplace) == want.size
+    assert np.array_equal(inplace[:want.size], want)
+
+
+@nb.njit
+def _test_all(x, y, z, r2, lo, valid, p, sh, Rs2, s, out):
+    return neighbours8(x, y, z, r2, lo, valid, p[0], p[1], p[2], sh[0], sh[1], sh[2], Rs2, s,
+                       out, 0)
+
+
+def test_neighbours8_equals_the_scalar_test():
+    """The slots of a block with ``((p - x_t) - shift)**2`` summed below ``max(Rs2, r2_t)``,
+    ``t - lo < valid`` and ``t != s``, in order: equal to the test in float64 numpy, with
+    entries at exactly the radius (not taken)."""
+    rng = np.random.default_rng(5)
+    for trial in range(300):
+        m = 40
+        x, y, z = (rng.integers(0, 8, m) / 8.0 for _ in range(3))  # (exact squares: ties)
+        r2 = rng.choice([0.0, 0.0625, 0.25], m)
+        p = rng.integers(0, 8, 3) / 8.0
+        sh = rng.choice([-1.0, 0.0, 1.0], 3)
+        Rs2 = float(rng.choice([0.0625, 0.25]))
+        lo = int(rng.integers(0, m - 8))
+        valid = int(rng.integers(0, 10))
+        s = int(rng.integers(lo, lo + 8)) if trial % 2 else -1
+        out = np.zeros(8, dtype=np.uint32)
+        got = _test_all(x, y, z, r2, lo, valid, p, sh, Rs2, s, out)
+        t = np.arange(lo, lo + 8)
+        d2 = ((p[0] - x[t]) - sh[0])**2 + ((p[1] - y[t]) - sh[1])**2 + ((p[2] - z[t]) - sh[2])**2
+        want = t[(d2 < np.maximum(Rs2, r2[t])) & (t - lo < valid) & (t != s)]
+        assert got == want.size
+        assert np.array_equal(out[:got], want)
