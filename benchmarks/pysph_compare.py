@@ -19,7 +19,9 @@ builds it (about 10 minutes on 2 cores) in its own virtual environment, beside n
     PYTHONPATH=src /tmp/pysph-venv/bin/python benchmarks/pysph_compare.py --n 10000 100000
 
 Without PySPH the script times varsph alone and says so. Threads: PySPH runs serially unless
-built with OpenMP and asked for it; compare at ``--threads 1`` (the default).
+built with OpenMP and asked for it; compare at ``--threads 1`` (the default). The two codes take
+turns, one evaluation each, so that both see the same phases of the machine's speed; the table
+gives the ratio of the medians and the range of the per-turn ratios.
 """
 
 from __future__ import annotations
@@ -32,7 +34,9 @@ import time
 import numpy as np
 
 
-def time_varsph(pos, vel, N, H, repeats, threads):
+def varsph_case(pos, vel, N, H, threads):
+    """varsph's evaluation of the case, warmed up (compiled or loaded from the cache): a
+    function that runs one and returns its rates."""
     from varsph import Simulation
     from varsph.threads import set_threads
 
@@ -42,15 +46,12 @@ def time_varsph(pos, vel, N, H, repeats, threads):
                                  dissipation={"switch": False, "alpha_u": 0.0, "alpha_min": 1.0,
                                               "alpha_max": 1.0}, dt=1e-4)
     sim._evaluate()  # compile / load the cache
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        r = sim._evaluate()
-        times.append(time.perf_counter() - t)
-    return times, r
+    return sim._evaluate
 
 
-def time_pysph(pos, vel, N, H, repeats):
+def pysph_case(pos, vel, N, H):
+    """PySPH's evaluation of the case, warmed up: ``(run, particle array)``; ``run()`` does the
+    neighbour search (as varsph's evaluation does it) and the three groups of equations."""
     from pysph.base.kernels import CubicSpline
     from pysph.base.nnps import DomainManager
     from pysph.base.utils import get_particle_array
@@ -70,15 +71,19 @@ def time_pysph(pos, vel, N, H, repeats):
     dm = DomainManager(xmin=0.0, xmax=1.0, ymin=0.0, ymax=1.0, zmin=0.0, zmax=1.0,
                        periodic_in_x=True, periodic_in_y=True, periodic_in_z=True)
     ev = SPHEvaluator([pa], eqs, dim=3, kernel=CubicSpline(dim=3), domain_manager=dm)
-    ev.update()
-    ev.evaluate()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        ev.update()  # the neighbour search, as varsph's evaluation does it
+
+    def run():
+        ev.update()
         ev.evaluate()
-        times.append(time.perf_counter() - t)
-    return times, pa
+
+    run()
+    return run, pa
+
+
+def _timed(f):
+    t = time.perf_counter()
+    out = f()
+    return time.perf_counter() - t, out
 
 
 def main(argv=None) -> int:
@@ -99,23 +104,33 @@ def main(argv=None) -> int:
         print("PySPH is not installed: timing varsph only (see this script's docstring)")
     records = []
     print(f"{'N':>8} {'varsph [s]':>10} {'upd/s':>9} {'PySPH [s]':>10} {'upd/s':>9} {'ratio':>6}"
-          f" {'nb varsph':>9} {'rho rel diff':>12}")
+          f" {'per turn':>11} {'nb varsph':>9} {'rho rel diff':>12}")
     for n in args.n:
         pos, vel, N = make_box(n)
         H = np.full(N, 2.4 / round(N ** (1.0 / 3.0)))
-        tv, rates = time_varsph(pos, vel, N, H, args.repeats, args.threads)
+        run_v = varsph_case(pos, vel, N, H, args.threads)
+        run_p, pa = pysph_case(pos, vel, N, H) if have_pysph else (None, None)
+        # the two codes take turns, so that both see the same phases of the machine's speed
+        tv, tp = [], []
+        for _ in range(args.repeats):
+            t, rates = _timed(run_v)
+            tv.append(t)
+            if have_pysph:
+                tp.append(_timed(run_p)[0])
         rec = {"n": N, "threads": args.threads, "varsph_s": float(np.median(tv)),
                "varsph_min_s": float(np.min(tv)), "varsph_updates_per_s": N / float(np.median(tv)),
                "neighbours_per_particle": 2.0 * rates.smoothing.lists.n_pairs / N}
         line = (f"{N:>8} {rec['varsph_s']:>10.4f} {rec['varsph_updates_per_s']:>9.2e}")
         if have_pysph:
-            tp, pa = time_pysph(pos, vel, N, H, args.repeats)
             rec.update(pysph_s=float(np.median(tp)), pysph_min_s=float(np.min(tp)),
                        pysph_updates_per_s=N / float(np.median(tp)))
             rec["ratio"] = rec["varsph_updates_per_s"] / rec["pysph_updates_per_s"]
+            pairs = np.array(tp) / np.array(tv)
+            rec["ratio_per_turn"] = pairs.tolist()
             # same density (summation density with the same kernel and neighbours)
             rec["density_max_rel_diff"] = float(np.max(np.abs(pa.rho / rates.density - 1.0)))
             line += (f" {rec['pysph_s']:>10.4f} {rec['pysph_updates_per_s']:>9.2e} {rec['ratio']:>6.2f}"
+                     f" {pairs.min():>5.2f}-{pairs.max():<5.2f}"
                      f" {rec['neighbours_per_particle']:>9.1f} {rec['density_max_rel_diff']:>12.2e}")
         print(line, flush=True)
         records.append(rec)

@@ -80,16 +80,24 @@ def test_bad_dissipation_settings():
         Dissipation(alpha_u=-1.0)
 
 
-@pytest.mark.parametrize("dissipation", [None, {"alpha_u": 0.0}], ids=["ideal", "no_conduction"])
-def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation):
+@pytest.mark.parametrize(("dissipation", "terms"),
+                         [(None, "_IDEAL"), ({"alpha_u": 0.0}, "_VISCOUS"), (True, "_DISSIPATIVE")])
+@pytest.mark.parametrize("fixed_h", [False, True])
+@pytest.mark.parametrize("reference", ["mass", "entropy"])
+def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms, fixed_h,
+                                                 reference):
     """The force pass compiled without the dissipation terms that are off (no dissipation; no
-    conduction) gives the rates of the full term, whose left-out parts are exact zeros."""
+    conduction) and with the flags that read the masses for the weights (mass reference) and
+    0 for psi (fixed H) gives the rates of the full, unflagged term, whose left-out parts are
+    exact zeros."""
     from varsph import newtonian
 
-    base = _blob(3, "mass")
+    base = _blob(3, reference)
     s = base.state
     sim = varsph.Simulation.from_arrays(s.positions, s.velocities, s.masses, base.internal_energy,
-                                        dimension=3, dissipation=dissipation)
+                                        dimension=3, dissipation=dissipation, reference=reference,
+                                        fixed_h=fixed_h,
+                                        smoothing_length=s.smoothing_length if fixed_h else None)
     if dissipation is not None:
         sim.state.alpha = s.alpha
     fast = sim.rates()
@@ -103,7 +111,9 @@ def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation):
     monkeypatch.setattr(newtonian, "_force_pass", always_full)
     sim.invalidate()
     ref = sim.rates()
-    assert chosen == [newtonian._IDEAL if dissipation is None else newtonian._VISCOUS]
+    flags = ((newtonian._MASS_WEIGHTS if reference == "mass" else 0)
+             | (newtonian._NO_PSI if fixed_h else 0))
+    assert chosen == [getattr(newtonian, terms) | flags]
     scale = np.abs(ref.acceleration).max()
     assert np.abs(fast.acceleration - ref.acceleration).max() < 1e-13 * scale
     assert np.abs(fast.du_dt - ref.du_dt).max() < 1e-13 * np.abs(ref.du_dt).max()

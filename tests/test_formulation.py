@@ -174,3 +174,32 @@ def test_signal_speed_equals_pairwise_maximum_and_keeps_nan():
     out = sim.formulation.signal_speed(sim.domain, st.positions, v,
                                        dataclasses.replace(r, sound_speed=bad))
     assert np.isnan(out[5]) and np.isnan(out[j[i == 5]]).all()
+
+
+@pytest.mark.parametrize("derivatives", [True, False])
+@pytest.mark.parametrize("with_active", [False, True])
+def test_kernel_sums_with_one_weight_array_equal_two(derivatives, with_active):
+    """``list_sums`` with ``x is z`` (the mass and number references: one pass for both
+    weights) equals the sums of two equal arrays, to rounding; with ``active`` only those rows
+    are written."""
+    from varsph.domain import Domain
+    from varsph.neighbours import NeighbourLists
+    from varsph.smoothing import list_sums
+
+    rng = np.random.default_rng(2)
+    n = 600
+    x = rng.random((n, 3))
+    H = rng.uniform(0.15, 0.25, n)
+    z = rng.uniform(0.5, 1.5, n)
+    dom = Domain(3, box=[1.0] * 3, periodic=True)
+    lists = NeighbourLists.build(dom, x, H)
+    active = rng.random(n) < 0.5 if with_active else None
+    fill = np.full((n, 4), 7.0)
+    one = list_sums(lists, H, z, z, 0, 3, active=active, out=fill.copy(), derivatives=derivatives)
+    two = list_sums(lists, H, z, z.copy(), 0, 3, active=active, out=fill.copy(),
+                    derivatives=derivatives)
+    rows = slice(None) if active is None else active
+    assert np.allclose(one[rows], two[rows], rtol=1e-14, atol=0.0)
+    if active is not None:
+        assert (one[~active] == 7.0).all()
+    assert np.abs(one[rows, 0]).min() > 0.0

@@ -52,7 +52,7 @@ def _phase_timers(acc: dict[str, float]) -> Iterator[None]:
     from . import newtonian, smoothing
 
     # (module or class, name, phase, whether it returns the compiled pass to time)
-    targets = [(smoothing, "spatial_order", "neighbours", False),
+    targets = [(smoothing, "cell_order", "neighbours", False),
                (smoothing.NeighbourLists, "build", "neighbours", False),
                (smoothing.NeighbourLists, "compact", "neighbours", False),
                (smoothing, "list_sums", "smoothing", False),

@@ -672,8 +672,8 @@ def find_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray) -> tup
     return pairs_from_csr(*neighbour_lists(domain, positions, radius))
 
 
-def neighbour_lists(domain: Domain, positions: np.ndarray,
-                    radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
+                    cells: CellOrder | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Every particle's neighbours: the ``t != s`` with ``|r_s - r_t| < max(R_s, R_t)``
     (minimum image on periodic axes), as ``(off, nbr)``: ``nbr[off[s]:off[s + 1]]`` are those
     of particle ``s`` (``off`` int64 ``(N + 1,)``, ``nbr`` uint32; each pair in both lists).
@@ -685,14 +685,23 @@ def neighbour_lists(domain: Domain, positions: np.ndarray,
     are written fastest, in one pass without a count (each list in cell order); other orders
     take a counting pass and a write pass. In a periodic box with fewer than 3 cells along an
     axis the pairs are found with an explicit cell stencil instead.
+
+    ``cells`` (:func:`cell_order` of the particles at a cell size of at least ``max(R)``, the
+    positions given in its order) saves binning them again.
     """
     pos, R, per3, length3 = _checked(domain, positions, radius)
     n, d = pos.shape
     if n == 0:
         return np.zeros(1, dtype=np.int64), np.empty(0, dtype=np.uint32)
     rmax = float(R.max())
-    ncell3, _, cell = _cells(domain, pos, rmax)
-    start, order = _sort_cells(cell, int(np.prod(ncell3)), pos[:, 0])
+    if cells is None:
+        ncell3, _, cell = _cells(domain, pos, rmax)
+        start, order = _sort_cells(cell, int(np.prod(ncell3)), pos[:, 0])
+    else:
+        if cells.order.size != n or cells.size < rmax:
+            raise ValueError(f"cells of {cells.order.size} particles at cell size {cells.size!r} "
+                             f"do not fit {n} particles with radii up to {rmax!r}")
+        ncell3, start, order = cells.ncell, cells.start, np.arange(n)
     sp, sR2 = _gather(pos, R, order)
     nt = n_threads()
     if np.all((per3 == 0) | (ncell3 >= 3)):
@@ -720,20 +729,41 @@ def neighbour_lists(domain: Domain, positions: np.ndarray,
     return _csr(pi, pj, n)
 
 
-def spatial_order(domain: Domain, positions: np.ndarray, cell_size: float) -> np.ndarray:
-    """A permutation (int64) that puts the particles in cell order: cells of about
-    ``cell_size`` (at least, and at most ``4 N`` cells), numbered by :func:`_cell_id` (axis 0
-    fastest, rows in blocks along axis 1), by the first coordinate inside a cell (ties in the
-    original order). Arrays gathered with it
-    are spatially local, which makes the pair loops' memory accesses cache-friendly."""
+@dataclass(frozen=True)
+class CellOrder:
+    """A binning of particles into cells (:func:`cell_order`)."""
+
+    order: np.ndarray
+    """``(N,)`` int64 permutation: slot ``s`` of the cell order is particle ``order[s]``."""
+    ncell: np.ndarray
+    """``(3,)`` int64 cells per axis (1 beyond the dimension)."""
+    start: np.ndarray
+    """``(ncells + 1,)`` int64: cell ``c`` holds the slots ``start[c]:start[c + 1]``."""
+    size: float
+    """The cell size asked for (the cells are at least this wide)."""
+
+
+def cell_order(domain: Domain, positions: np.ndarray, cell_size: float) -> CellOrder:
+    """The particles binned into cells of about ``cell_size`` (at least, and at most ``4 N``
+    cells), numbered by :func:`_cell_id` (axis 0 fastest, rows in blocks along axis 1), and
+    the permutation that puts them in cell order, by the first coordinate inside a cell (ties
+    in the original order). Arrays gathered with it are spatially local, which makes the pair
+    loops' memory accesses cache-friendly; :func:`neighbour_lists` of the positions in this
+    order can take it instead of binning them again."""
     pos = np.ascontiguousarray(positions, dtype=np.float64)
-    if pos.shape[0] == 0:
-        return np.empty(0, np.int64)
     cs = float(cell_size)
     if not (np.isfinite(cs) and cs > 0):
         raise StateError(f"cell size must be positive and finite, got {cell_size!r}")
+    if pos.shape[0] == 0:
+        return CellOrder(np.empty(0, np.int64), np.ones(3, np.int64), np.zeros(2, np.int64), cs)
     ncell3, _, cell = _cells(domain, pos, cs)
-    return _sort_cells(cell, int(np.prod(ncell3)), pos[:, 0])[1]
+    start, order = _sort_cells(cell, int(np.prod(ncell3)), pos[:, 0])
+    return CellOrder(order, ncell3, start, cs)
+
+
+def spatial_order(domain: Domain, positions: np.ndarray, cell_size: float) -> np.ndarray:
+    """The permutation (int64) of :func:`cell_order`: it puts the particles in cell order."""
+    return cell_order(domain, positions, cell_size).order
 
 
 def brute_force_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray) -> set[tuple[int, int]]:
@@ -885,11 +915,13 @@ class NeighbourLists:
     """``(3,)`` their inverses, 0 on open axes."""
 
     @classmethod
-    def build(cls, domain: Domain, positions: np.ndarray, radius: np.ndarray) -> NeighbourLists:
-        """The lists of the pairs with ``r < max(R_s, R_t)`` for ``(N, d)`` positions (slots)."""
+    def build(cls, domain: Domain, positions: np.ndarray, radius: np.ndarray,
+              cells: CellOrder | None = None) -> NeighbourLists:
+        """The lists of the pairs with ``r < max(R_s, R_t)`` for ``(N, d)`` positions (slots;
+        ``cells`` as for :func:`neighbour_lists`)."""
         pos = np.ascontiguousarray(positions, dtype=np.float64)
         n, d = pos.shape
-        off, nbr = neighbour_lists(domain, pos, radius)
+        off, nbr = neighbour_lists(domain, pos, radius, cells)
         pos3 = np.zeros((n, 3))
         pos3[:, :d] = pos
         length = np.zeros(3)

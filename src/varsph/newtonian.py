@@ -75,8 +75,14 @@ _GROWS = _GV + 3
 
 
 _IDEAL, _VISCOUS, _DISSIPATIVE = 0, 1, 2
-"""``opt`` of :func:`force_gather_term`: no dissipation, viscosity only, viscosity and
-conduction."""
+"""``opt & _TERMS`` of :func:`force_gather_term`: no dissipation, viscosity only, viscosity
+and conduction."""
+_TERMS = 3
+_MASS_WEIGHTS = 4
+"""Flag of ``opt``: the weights are the masses (``x = z = m``, the mass reference), so the
+table's ``x`` and ``z`` columns are not read."""
+_NO_PSI = 8
+"""Flag of ``opt``: ``psi = 0`` for every particle (fixed H), so its column is not read."""
 
 
 @nb.njit(inline="always")
@@ -87,9 +93,11 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     pair ``a = s``, ``b = t`` (together, so that the kernel factors and ``v_ab . r_ab`` are
     computed once), added to ``a`` only: ``m dv/dt`` (acc 0-2, ideal SPEC §5 plus viscous),
     ``dy/dt`` (3), ``m du/dt`` from viscosity (4) and conduction (5) (SPEC §7, ``par[0]`` the
-    conductivity parameter). ``opt`` says which dissipation terms are on: ``_IDEAL`` (none: the
-    ideal part alone), ``_VISCOUS`` (viscosity) or ``_DISSIPATIVE`` (viscosity and
-    conduction); the terms left out are exact zeros. Every expression is symmetric under
+    conductivity parameter). ``opt & _TERMS`` says which dissipation terms are on: ``_IDEAL``
+    (none: the ideal part alone), ``_VISCOUS`` (viscosity) or ``_DISSIPATIVE`` (viscosity and
+    conduction); the terms left out are exact zeros. The flags ``_MASS_WEIGHTS`` and
+    ``_NO_PSI`` read ``m`` for ``x`` and ``z`` and 0 for ``psi``: the same values, fewer
+    columns gathered. Every expression is symmetric under
     ``a <-> b`` up to the sign of ``r_ab``, so the pair's force on ``b`` (computed from ``b``)
     is the opposite one. Zero beyond ``max(H_a, H_b)``.
     """
@@ -97,20 +105,23 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     inv_r = 1.0 / max(r, 1e-300)  # (one division for both kernel factors and the viscosity)
     F_a = props[s, _GCF] * w_dwq_iq(r * props[s, _GIH], props[s, _GH] * inv_r, kid, d)[1]
     F_b = props[t, _GCF] * w_dwq_iq(r * props[t, _GIH], props[t, _GH] * inv_r, kid, d)[1]
-    g_a, g_b, sp = ideal_pair(F_a, F_b, props[s, _GX], props[t, _GX], props[s, _GZ],
-                              props[t, _GZ], props[s, _GPSI], props[t, _GPSI], props[s, _GQ],
-                              props[t, _GQ])
+    cx = _GM if opt & _MASS_WEIGHTS else _GX
+    cz = _GM if opt & _MASS_WEIGHTS else _GZ
+    psi_s = 0.0 if opt & _NO_PSI else props[s, _GPSI]
+    psi_t = 0.0 if opt & _NO_PSI else props[t, _GPSI]
+    g_a, g_b, sp = ideal_pair(F_a, F_b, props[s, cx], props[t, cx], props[s, cz], props[t, cz],
+                              psi_s, psi_t, props[s, _GQ], props[t, _GQ])
     vr = ((props[s, _GV] - props[t, _GV]) * dx + (props[s, _GV + 1] - props[t, _GV + 1]) * dy
           + (props[s, _GV + 2] - props[t, _GV + 2]) * dz)
     heat = 0.0
     q = 0.0
-    if opt != _IDEAL:
+    if opt & _TERMS != _IDEAL:
         # (without a branch on the pair: alpha = 0 makes the viscous terms exact zeros)
         fv, heat, q = dissipation_pair(
             r, inv_r, vr, 0.5 * (F_a + F_b), props[s, _GM] * props[t, _GM],
             0.5 * (props[s, _GRHO] + props[t, _GRHO]), 0.5 * (props[s, _GALPHA] + props[t, _GALPHA]),
             props[s, _GC] + props[t, _GC], props[s, _GP] - props[t, _GP],
-            props[s, _GU] - props[t, _GU], par[0], opt == _DISSIPATIVE)
+            props[s, _GU] - props[t, _GU], par[0], opt & _TERMS == _DISSIPATIVE)
         sp += fv
     return (acc[0] - sp * dx, acc[1] - sp * dy, acc[2] - sp * dz, acc[3] + g_a * vr,
             acc[4] + heat, acc[5] + q)
@@ -119,7 +130,8 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
 @cache
 def _force_pass(kid: int, d: int, opt: int = _DISSIPATIVE):
     """The compiled :func:`force_gather_term` pass for kernel ``kid`` in ``d`` dimensions with
-    the dissipation terms ``opt`` (each combination compiles once: they are constants)."""
+    the dissipation terms and flags ``opt`` (each combination compiles once: they are
+    constants)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, props, par, out, nt):
         gather_with(force_gather_term, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), off, nbr, pos, length,
@@ -297,7 +309,8 @@ class NewtonianFormulation:
         lists = _lists_of(domain, positions, sm)
         o = sm.order
         release_free_memory(n)  # (peak memory: before the table)
-        props = np.zeros((n, _GROWS))  # (the sorted frame: slot s is particle o[s])
+        props = np.empty((n, _GROWS))  # (the sorted frame: slot s is particle o[s])
+        props[:, _GV + d:] = 0.0  # (the velocity beyond the dimension; the rest is written)
         ih = 1.0 / sm.H
         cf = NORM[self.kernel.id, d - 1] * ih  # C_d / H**(d + 2)
         for _ in range(d + 1):
@@ -305,13 +318,17 @@ class NewtonianFormulation:
         columns = [(_GM, masses), (_GX, x), (_GZ, z), (_GPSI, sm.psi), (_GQ, Q), (_GH, sm.H),
                    (_GIH, ih), (_GCF, cf), (_GRHO, rho), (_GC, c), (_GP, P), (_GU, u),
                    (_GV, velocities)]
-        if diss is not None:
-            columns.append((_GALPHA, alpha))
+        # (alpha is 0 without dissipation, where it is not read)
+        columns.append((_GALPHA, alpha if diss is not None else np.zeros(n)))
         put_table(props, columns, o)
         del columns, ih, cf  # (peak memory)
         par = np.array([0.0 if diss is None else diss.alpha_u])
-        out_s = np.zeros((n, 6))
+        out_s = np.empty((n, 6))  # (every row is written)
         opt = (_IDEAL if diss is None else _VISCOUS if diss.alpha_u == 0.0 else _DISSIPATIVE)
+        if x is masses and z is masses:
+            opt |= _MASS_WEIGHTS
+        if not sm.psi.any():
+            opt |= _NO_PSI
         _force_pass(self.kernel.id, d, opt)(lists.off, lists.nbr, lists.pos, lists.length,
                                             lists.inv_length, props, par, out_s, n_threads())
         del props  # (peak memory: the rates below are built without the table)

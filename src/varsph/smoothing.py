@@ -23,7 +23,7 @@ from .domain import Domain
 from .errors import ConvergenceError, StateError
 from .kernels import NORM, kernel_all, w_qdw
 from .loops import FAST, gather_with, put_table, scatter_rows, take_rows
-from .neighbours import NeighbourLists, spatial_order
+from .neighbours import NeighbourLists, cell_order
 from .threads import n_threads
 
 
@@ -113,18 +113,22 @@ class Smoothing:
         return scatter_rows(a_sorted, self.order)
 
 
+_NO_DERIVATIVES = 1
+"""``opt`` of :func:`_z_term` and :func:`_zx_term`: the sums without their ``dW/dH``
+columns."""
+
+
 @nb.njit(inline="always")
 def _z_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """SPEC §3.2 sums at ``H_s`` with the weight ``z`` (row 0): ``sum z_t w(q)`` and
-    ``sum z_t (d w + q w'(q))`` (``n`` and ``dn/dH`` up to ``C_d / H**d`` and ``-1/H``)."""
+    ``sum z_t (d w + q w'(q))`` (``n`` and ``dn/dH`` up to ``C_d / H**d`` and ``-1/H``; the
+    second stays zero with ``opt`` = ``_NO_DERIVATIVES``)."""
     q = np.sqrt(r2) * props[s, 2]
     w, g = w_qdw(q, kid, d)
     zt = props[t, 0]
+    if opt == _NO_DERIVATIVES:
+        return acc[0] + zt * w, acc[1]
     return acc[0] + zt * w, acc[1] + zt * (d * w + g)
-
-
-_NO_DERIVATIVES = 1
-"""``opt`` of :func:`_zx_term`: the sums without their ``dW/dH`` columns."""
 
 
 @nb.njit(inline="always")
@@ -143,13 +147,14 @@ def _zx_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
 
 
 @cache
-def _z_pass(kid: int, d: int):
+def _z_pass(kid: int, d: int, opt: int = 0):
     """The compiled :func:`_z_term` pass for kernel ``kid`` in ``d`` dimensions (constants of
-    the compiled code, so that the kernel's branches fold and the loop vectorises)."""
+    the compiled code, so that the kernel's branches fold and the loop vectorises; ``opt =
+    _NO_DERIVATIVES``: no derivative sum)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, props, out, active, nt):
         gather_with(_z_term, (0.0, 0.0), off, nbr, pos, length, inv_length, props,
-                    props[0, :1], kid, d, 0, out, active, nt)
+                    props[0, :1], kid, d, opt, out, active, nt)
     return run
 
 
@@ -191,7 +196,8 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     Columns: ``sum z W``, ``sum z dW/dH`` and, with ``x``, ``sum x W``, ``sum x dW/dH``. With
     ``active`` (bool) only those slots are computed; the other rows of ``out`` are left.
     ``derivatives=False`` (with ``x``; for fixed H) skips the neighbour sums of the ``dW/dH``
-    columns, which then hold the self term only.
+    columns, which then hold the self term only. With ``x is z`` (one array: the mass and
+    number references) one pass gives both weights' sums.
     """
     nw = 1 if x is None else 2
     n = H.size
@@ -200,10 +206,15 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     if out is None:
         out = np.zeros((n, 2 * nw)) if active is not None else np.empty((n, 2 * nw))
     act = np.empty(0, dtype=np.bool_) if active is None else active
-    run = (_z_pass(int(kernel_id), int(d)) if x is None
-           else _zx_pass(int(kernel_id), int(d), 0 if derivatives else _NO_DERIVATIVES))
+    same = x is z  # (the mass and number references: one sum serves both weights)
+    opt = 0 if derivatives or x is None else _NO_DERIVATIVES
+    run = (_z_pass(int(kernel_id), int(d), opt) if x is None or same
+           else _zx_pass(int(kernel_id), int(d), opt))
     run(lists.off, lists.nbr, lists.pos, lists.length, lists.inv_length, props, out, act,
         n_threads())
+    if same:
+        rows = slice(None) if active is None else active
+        out[rows, 2:] = out[rows, :2]
     W0, _, dW0 = kernel_all(0.0, 1.0, int(kernel_id), int(d))  # the self term at H = 1
     _finish_sums(out, props, act, float(NORM[kernel_id, d - 1]), W0, dW0, int(d), nw)
     return out
@@ -327,11 +338,12 @@ def solve_smoothing_length(
     # Work in the sorted frame (cell order; see Smoothing): indices below are slots, reported
     # as particles through `order`.
     # (cells of the search radius: the lists below are then built in this order, fastest)
-    order = spatial_order(domain, pos, float(min(_SEARCH * H.max(), Rcap)))
+    cells = cell_order(domain, pos, float(min(_SEARCH * H.max(), Rcap)))
+    order = cells.order
     pos = take_rows(pos, order)
     H = take_rows(H, order)
     zs = take_rows(np.asarray(z, dtype=np.float64), order)
-    xs = take_rows(np.asarray(x, dtype=np.float64), order)
+    xs = zs if x is z else take_rows(np.asarray(x, dtype=np.float64), order)
     target = eta**d * zs
     R = np.minimum(_SEARCH * H, Rcap)
     lo = np.zeros(n)
@@ -340,7 +352,7 @@ def solve_smoothing_length(
     total_iter = 0
     sums = np.zeros((n, 2))
     for _rebuild in range(60):
-        lists = NeighbourLists.build(domain, pos, R)
+        lists = NeighbourLists.build(domain, pos, R, cells if _rebuild == 0 else None)
         stuck = np.zeros(n, dtype=bool)
         for _it in range(max_iter):
             total_iter += 1
@@ -374,7 +386,7 @@ def solve_smoothing_length(
 def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None):
     """The :class:`Smoothing` of sums in the sorted frame ``order`` (arrays back in particle order)."""
     n_tilde, y = S[:, 0], S[:, 1]
-    if fixed:
+    if fixed:  # (constants: made in particle order, not scattered)
         omega, psi = np.ones_like(H), np.zeros_like(H)
     else:
         omega = 1.0 + H / (d * n_tilde) * dS[:, 0]
@@ -382,7 +394,7 @@ def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None):
     sm = Smoothing(H=H, y=y, n_tilde=n_tilde, omega=omega, psi=psi, order=order,
                    iterations=iterations, lists=lists,
                    slot_pairs=None if si is None else (si, sj))
-    for name in ("H", "y", "n_tilde", "omega", "psi"):
+    for name in ("H", "y", "n_tilde") + (() if fixed else ("omega", "psi")):
         setattr(sm, name, sm.scatter(getattr(sm, name)))
     return sm
 
@@ -395,9 +407,9 @@ def resum(sm: Smoothing, x: np.ndarray, z: np.ndarray, kernel_id: int, d: int,
     lists = sm.neighbour_lists()
     o = sm.order
     H = sm.gather(sm.H)
-    S = list_sums(lists, H, sm.gather(np.asarray(z, dtype=np.float64)),
-                  sm.gather(np.asarray(x, dtype=np.float64)), kernel_id, d,
-                  derivatives=not fixed)
+    zs = sm.gather(np.asarray(z, dtype=np.float64))
+    S = list_sums(lists, H, zs, zs if x is z else sm.gather(np.asarray(x, dtype=np.float64)),
+                  kernel_id, d, derivatives=not fixed)
     return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, 0, fixed, o, lists)
 
 
@@ -409,10 +421,12 @@ def fixed_smoothing(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.
     if not np.all(np.isfinite(H)) or np.any(H <= 0):
         i = int(np.flatnonzero(~(np.isfinite(H) & (H > 0)))[0])
         raise StateError(f"particle {i}: smoothing length must be positive, got {H[i]!r}")
-    o = spatial_order(domain, pos, float(H.max()))  # (the lists' cells: built fastest)
+    cells = cell_order(domain, pos, float(H.max()))  # (the lists' cells: built fastest)
+    o = cells.order
     Hs = take_rows(H, o)
-    lists = NeighbourLists.build(domain, take_rows(pos, o), Hs)
-    S = list_sums(lists, Hs, take_rows(np.asarray(z, dtype=np.float64), o),
-                  take_rows(np.asarray(x, dtype=np.float64), o), kernel_id,
-                  domain.dimension, derivatives=False)  # (fixed H: Omega = 1, psi = 0)
+    lists = NeighbourLists.build(domain, take_rows(pos, o), Hs, cells)
+    zs = take_rows(np.asarray(z, dtype=np.float64), o)
+    xs = zs if x is z else take_rows(np.asarray(x, dtype=np.float64), o)
+    S = list_sums(lists, Hs, zs, xs, kernel_id, domain.dimension,
+                  derivatives=False)  # (fixed H: Omega = 1, psi = 0)
     return _from_sums(Hs, S[:, 0::2], S[:, 1::2], domain.dimension, None, None, 0, True, o, lists)
