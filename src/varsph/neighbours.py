@@ -93,27 +93,30 @@ def _count_sort(cell, ncells):
 
 @nb.njit(cache=True, parallel=True)
 def _sort_by_x(start, order, x):
-    """Sort each cell's entries of ``order`` by ``x`` (stable; in place, in parallel)."""
+    """Sort each cell's entries of ``order`` by ``x`` (stable; in place, in parallel; the keys
+    are first gathered in cell order, so that the sorts read contiguous memory)."""
+    key = np.empty(order.size)
+    for s in nb.prange(order.size):
+        key[s] = x[order[s]]
     for c in nb.prange(start.size - 1):
         a = start[c]
         b = start[c + 1]
         if b - a > 32:
             sub = order[a:b].copy()
-            key = np.empty(b - a)
-            for k in range(b - a):
-                key[k] = x[sub[k]]
-            idx = np.argsort(key, kind="mergesort")
+            idx = np.argsort(key[a:b], kind="mergesort")
             for k in range(b - a):
                 order[a + k] = sub[idx[k]]
             continue
         for k in range(a + 1, b):  # insertion sort: a cell holds few particles
             o = order[k]
-            xo = x[o]
+            xo = key[k]
             m = k
-            while m > a and x[order[m - 1]] > xo:
+            while m > a and key[m - 1] > xo:
                 order[m] = order[m - 1]
+                key[m] = key[m - 1]
                 m -= 1
             order[m] = o
+            key[m] = xo
 
 
 def _sort_cells(cell: np.ndarray, ncells: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -170,14 +170,18 @@ def _zx_pass(kid: int, d: int, opt: int = 0):
 
 
 @nb.njit(cache=True, parallel=True)
-def _finish_sums(out, props, active, C, W0, dW0, d, nw):
+def _finish_sums(out, props, active, C, W0, dW0, d, nw, same):
     """Scale the raw sums of :func:`_z_pass`/:func:`_zx_pass` (rows where ``active`` is set, or
     all rows with ``active`` empty) to ``sum_b w_b W(r_ab, H_a)`` and ``sum_b w_b dW/dH``,
     adding the self term (``W(0, H) = C w(0) / H**d``; columns of ``props``: the weights and
-    ``1/H``)."""
+    ``1/H``). With ``same`` (the two weights are one array, summed once by :func:`_z_pass`)
+    the second weight's raw sums are the first's."""
     for s in nb.prange(out.shape[0]):
         if active.size and not active[s]:
             continue
+        if same:
+            out[s, 2] = out[s, 0]
+            out[s, 3] = out[s, 1]
         ih = props[s, 2]
         ihd = ih**d
         cw = C * ihd
@@ -212,11 +216,8 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
            else _zx_pass(int(kernel_id), int(d), opt))
     run(lists.off, lists.nbr, lists.pos, lists.length, lists.inv_length, props, out, act,
         n_threads())
-    if same:
-        rows = slice(None) if active is None else active
-        out[rows, 2:] = out[rows, :2]
     W0, _, dW0 = kernel_all(0.0, 1.0, int(kernel_id), int(d))  # the self term at H = 1
-    _finish_sums(out, props, act, float(NORM[kernel_id, d - 1]), W0, dW0, int(d), nw)
+    _finish_sums(out, props, act, float(NORM[kernel_id, d - 1]), W0, dW0, int(d), nw, same)
     return out
 
 
