@@ -61,3 +61,26 @@ def test_take_and_scatter_rows_equal_numpy():
     assert scatter_rows(np.zeros(0), np.empty(0, np.int64)).shape == (0,)
     with pytest.raises(ValueError, match="order has shape"):
         scatter_rows(np.zeros(4), np.arange(3))
+
+
+@pytest.mark.parametrize("nt", [1, 2, 3, 8])
+def test_move_down_equals_a_copy_of_the_source(nt):
+    """The parallel overlapping move (chunks at least the gap long, each chunk's tail saved
+    before the next one overwrites it) equals numpy's copy of the source range, for gaps
+    smaller and larger than the range and ranges at both ends of the array."""
+    from varsph.loops import _move_down, move_down
+
+    rng = np.random.default_rng(nt)
+    for _ in range(400):
+        n = int(rng.integers(1, 300))
+        a = rng.integers(0, 2**32, n, dtype=np.uint32)
+        src = int(rng.integers(0, n))
+        dst = int(rng.integers(0, src + 1))
+        count = int(rng.integers(0, n - src + 1))
+        want = a.copy()
+        want[dst:dst + count] = a[src:src + count].copy()
+        if count and src > dst:
+            _move_down(a, src, dst, count, nt)
+        assert np.array_equal(a, want), (n, src, dst, count)
+    with pytest.raises(ValueError, match="cannot move"):
+        move_down(np.zeros(4, dtype=np.uint32), 1, 2, 1)

@@ -290,3 +290,42 @@ def scatter_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
     _permute_rows(np.ascontiguousarray(a).reshape(a.shape[0], -1), order,
                   out.reshape(a.shape[0], -1), True)
     return out
+
+
+@nb.njit(cache=True, parallel=True)
+def _move_down(a, src, dst, count, nt):
+    gap = src - dst
+    chunk = max(gap, (count + nt - 1) // nt)
+    nch = (count + chunk - 1) // chunk
+    # each chunk's last `gap` entries are overwritten by the next chunk's writes: saved first
+    # (a chunk is at least `gap` long; without overlap, gap >= count, there is one chunk)
+    tails = np.empty((max(nch - 1, 0), gap), dtype=a.dtype)
+    for k in nb.prange(nch - 1):
+        end = src + (k + 1) * chunk
+        for i in range(gap):
+            tails[k, i] = a[end - gap + i]
+    for k in nb.prange(nch):
+        s0 = src + k * chunk
+        d0 = dst + k * chunk
+        m = min(chunk, count - k * chunk)
+        direct = m - gap if k < nch - 1 else m
+        for i in range(direct):  # (forward: each write lands below what is still to be read)
+            a[d0 + i] = a[s0 + i]
+        if k < nch - 1:
+            for i in range(gap):
+                a[d0 + direct + i] = tails[k, i]
+
+
+def move_down(a: np.ndarray, src: int, dst: int, count: int) -> None:
+    """``a[dst:dst + count] = a[src:src + count]`` for ``dst <= src`` (the ranges may overlap),
+    in place and in parallel: chunks of at least ``src - dst`` entries, each chunk's last
+    ``src - dst`` entries saved before the next chunk overwrites them (a temporary of that
+    size per chunk). ``a`` is a contiguous 1-D array."""
+    src, dst, count = int(src), int(dst), int(count)
+    if not (0 <= dst <= src and src + count <= a.size):
+        raise ValueError(f"cannot move {count} entries from {src} down to {dst} in {a.size}")
+    if count == 0 or src == dst:
+        return
+    from .threads import n_threads
+
+    _move_down(a, src, dst, count, n_threads())

@@ -18,6 +18,7 @@ import numpy as np
 
 from .domain import Domain, nearest_image
 from .errors import StateError
+from .loops import move_down
 from .simd import COMPRESS_STORE, compress8, neighbours8
 from .threads import n_threads
 
@@ -57,20 +58,23 @@ def _cell_xyz(c, ncell):
     return cx, b * _YBLOCK + rr % nb_, rr // nb_
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
+def _axis_cell(pos, i, k, lower, width, ncell):
+    """Cell index of particle ``i`` along axis ``k`` (0 beyond the dimension), clamped."""
+    if k >= pos.shape[1]:
+        return 0
+    ik = int(np.floor((pos[i, k] - lower[k]) / width[k]))
+    return min(max(ik, 0), ncell[k] - 1)
+
+
+@nb.njit(cache=True, parallel=True)
 def _bin(pos, lower, width, ncell):
-    n, d = pos.shape
+    n = pos.shape[0]
     cell = np.empty(n, dtype=np.int64)
-    c3 = np.zeros(3, dtype=np.int64)
-    for i in range(n):
-        for k in range(d):
-            ik = int(np.floor((pos[i, k] - lower[k]) / width[k]))
-            if ik < 0:
-                ik = 0
-            elif ik >= ncell[k]:
-                ik = ncell[k] - 1
-            c3[k] = ik
-        cell[i] = _cell_id(c3[0], c3[1], c3[2], ncell)
+    for i in nb.prange(n):
+        cell[i] = _cell_id(_axis_cell(pos, i, 0, lower, width, ncell),
+                           _axis_cell(pos, i, 1, lower, width, ncell),
+                           _axis_cell(pos, i, 2, lower, width, ncell), ncell)
     return cell
 
 
@@ -134,7 +138,7 @@ width times the compiler's unrolling, so that no scalar remainder loop runs); th
 range's end is masked out."""
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, parallel=True)
 def _gather(pos, R, order):
     """Coordinates ``(3, N + _PAD)`` (zero beyond ``d``) and squared radii ``(N + _PAD,)`` in
     cell order, contiguous; the ``_PAD`` entries at the end are zero (read, never used, by the
@@ -142,7 +146,7 @@ def _gather(pos, R, order):
     n, d = pos.shape
     sp = np.zeros((3, n + _PAD))
     sR2 = np.zeros(n + _PAD)
-    for s in range(n):
+    for s in nb.prange(n):
         i = order[s]
         sR2[s] = R[i] * R[i]
         for k in range(d):
@@ -498,18 +502,15 @@ def _is_identity(order):
     return True
 
 
-@nb.njit(cache=True)
 def _join_regions(nbr, state, base):
     """Move the filled part of each thread's region (``base[th]`` to ``state[th, 1]``) down
-    to follow the previous one (a forward copy: no region starts below its destination);
-    returns the number of entries."""
+    to follow the previous one (:func:`varsph.loops.move_down`, in parallel); returns the
+    number of entries."""
     w = 0
     for th in range(base.size):
-        src = base[th]
-        if src != w:  # (the first region is in place)
-            for k in range(state[th, 1] - src):
-                nbr[w + k] = nbr[src + k]
-        w += state[th, 1] - src
+        m = int(state[th, 1] - base[th])
+        move_down(nbr, base[th], w, m)  # (the first region is in place)
+        w += m
     return w
 
 
@@ -541,8 +542,10 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
     slots = start[np.minimum((np.arange(nt) + 1) * chunk, ncells)] - first
     mean = state[:, 0].sum() / max(1, state[:, 1].sum())
     per = np.where(state[:, 1] > 0, state[:, 0] / np.maximum(state[:, 1], 1), mean)
-    # (a bound of one slot's writes, which a region keeps free: see _slot_lists)
-    spare = 9 * (3 * int(np.diff(start).max()) + _PAD) * 3
+    # (a bound of one slot's writes, which a region keeps free, see _slot_lists: at most 18
+    # row segments of at most maxrow candidates each)
+    maxrow = 3 * int(np.diff(start).max()) + _PAD
+    spare = 18 * maxrow
     need = (_REGION_MARGIN * per * slots).astype(np.int64) + spare
     base = np.concatenate([[0], np.cumsum(need)[:-1]]).astype(np.int64)
     nbr = np.empty(int(need.sum()), dtype=np.uint32)
@@ -871,17 +874,14 @@ def _csr_keep(off, nbr, pos, length, inv_length, R, kept, ends, vec, nt):
         ends[th] = w
 
 
-@nb.njit(cache=True)
 def _csr_join(off, nbr, ends, new_off, nt):
-    """Move each thread range's kept block (after :func:`_csr_keep`) down to its final place."""
+    """Move each thread range's kept block (after :func:`_csr_keep`) down to its final place
+    (:func:`varsph.loops.move_down`, in parallel)."""
     n = off.size - 1
     chunk = (n + nt - 1) // nt
     for th in range(1, nt):
         s0 = min(th * chunk, n)
-        src = off[s0]
-        dst = new_off[s0]
-        for k in range(ends[th] - src):  # (dst <= src: a forward copy is safe)
-            nbr[dst + k] = nbr[src + k]
+        move_down(nbr, off[s0], new_off[s0], ends[th] - off[s0])
 
 
 def compact_csr(off: np.ndarray, nbr: np.ndarray, pos: np.ndarray, length: np.ndarray,
