@@ -248,3 +248,25 @@ def test_compress_store_lists_equal_the_portable_ones(monkeypatch):
         assert 0 < got[True][3].size < got[True][1].size
         for a, b in zip(got[True], got[False], strict=True):
             assert np.array_equal(a, b)
+
+
+def test_lists_from_a_given_cell_order_equal_a_fresh_binning():
+    """``neighbour_lists(..., cells=cell_order(...))`` of the positions in that order equals
+    the lists of a fresh binning; positions not in the cells' order, too few particles, or
+    cells smaller than the radius are refused."""
+    from varsph.neighbours import cell_order, neighbour_lists
+
+    rng = np.random.default_rng(4)
+    n = 3000
+    x = rng.random((n, 3))
+    R = rng.uniform(0.04, 0.08, n)
+    dom = Domain(3, box=[1.0] * 3, periodic=[True, False, True])
+    cells = cell_order(dom, x, float(R.max()))
+    xs = np.ascontiguousarray(x[cells.order])
+    Rs = R[cells.order]
+    got = neighbour_lists(dom, xs, Rs, cells)
+    fresh = neighbour_lists(dom, xs, Rs)
+    assert np.array_equal(got[0], fresh[0]) and np.array_equal(got[1], fresh[1])
+    for bad in ((x, Rs), (xs[:-1], Rs[:-1]), (xs, 1.5 * Rs)):
+        with pytest.raises(ValueError, match="do not fit"):
+            neighbour_lists(dom, np.ascontiguousarray(bad[0]), bad[1], cells)

@@ -372,14 +372,16 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, 
     thread). ``mode``:
 
     * ``_COUNT``: ``off[order[s] + 1]`` = the number of neighbours, for the slots of the cells
-      ``c`` with ``c % stride == 0``; ``state[th] = (neighbours, slots)`` counted by thread
-      ``th``.
+      ``c`` with ``c % stride == 0``; ``state[th, :2] = (neighbours, slots)`` counted by thread
+      ``th``, ``state[th, 3]`` the most candidates of a counted slot.
     * ``_WRITE``: the lists of the particles ``order[s]``, at ``nbr[off[order[s]]:...]`` as
       ``order[t]`` (``off`` from a full count).
     * ``_APPEND`` (``order`` the identity): thread ``th`` appends its slots' lists to its region
       of ``nbr``, from slot ``state[th, 0]`` at entry ``state[th, 1]`` until its range is done
-      or the region (ending at entry ``state[th, 2]``) could overflow with the next slot; it
-      leaves the next slot and entry there, and ``off[s + 1]`` = slot ``s``'s length. With
+      or the next slot's candidates (a bound of its writes) exceed the room left in the region
+      (which ends at entry ``state[th, 2]``); it leaves the next slot and entry there, the
+      most candidates of a slot it met (that one included) in ``state[th, 3]``, and
+      ``off[s + 1]`` = slot ``s``'s length. With
       ``vec`` (:data:`varsph.simd.COMPRESS_STORE`) each block of 8 candidates is tested and
       its neighbours written in vector code (:func:`varsph.simd.neighbours8`). Without, the
       write is branch-free: the tests of a row range go to a small buffer (a loop that
@@ -415,6 +417,7 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, 
         end = state[th, 2] if mode == _APPEND else 0
         found = 0
         slots = 0
+        most = 0  # (the most candidates of a slot)
         stop = False
         for c in range(c0, c1):
             s0 = start[c]
@@ -426,7 +429,20 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, 
                 plo[g] = np.uint64(seg[g, 0])
                 phi[g] = np.uint64(seg[g, 0])
             for s in range(max(s0, first), s1):
-                if mode == _APPEND and w + m * maxrow > end:  # (a bound of the slot's writes)
+                x0 = x[s]
+                # the candidates with |x_t - x_s| <= R_max: a row range is sorted by x and a
+                # cell's slots come by x, so both ends only move forward
+                total = np.uint64(0)
+                for g in range(m):
+                    xs = x0 - seg[g, 2]
+                    rend = np.uint64(seg[g, 1])
+                    while plo[g] < rend and x[plo[g]] < xs - Rmax:
+                        plo[g] += 1
+                    while phi[g] < rend and x[phi[g]] <= xs + Rmax:
+                        phi[g] += 1
+                    total += phi[g] - plo[g]
+                most = max(most, np.int64(total))
+                if mode == _APPEND and w + np.int64(total) > end:  # (a bound of the writes)
                     first = s
                     stop = True
                     break
@@ -435,21 +451,12 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, 
                 us = np.uint64(s)
                 ws = off[a] if mode == _WRITE else w
                 cnt = 0
-                x0 = x[s]
                 y0 = y[s]
                 z0 = z[s]
                 for g in range(m):
                     shx = seg[g, 2]
                     shy = seg[g, 3]
                     shz = seg[g, 4]
-                    xs = x0 - shx
-                    # the candidates with |x_t - x_s| <= R_max: a row range is sorted by x and
-                    # a cell's slots come by x, so both ends only move forward
-                    rend = np.uint64(seg[g, 1])
-                    while plo[g] < rend and x[plo[g]] < xs - Rmax:
-                        plo[g] += 1
-                    while phi[g] < rend and x[phi[g]] <= xs + Rmax:
-                        phi[g] += 1
                     lo = plo[g]
                     ln = phi[g] - lo
                     # whole blocks of _PAD (sp and sR2 are padded; the block's tail is masked)
@@ -489,9 +496,11 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, 
         if mode == _APPEND:
             state[th, 0] = first if stop else n
             state[th, 1] = w
+            state[th, 3] = most
         elif mode == _COUNT:
             state[th, 0] = found
             state[th, 1] = slots
+            state[th, 3] = most
 
 
 @nb.njit(cache=True)
@@ -531,7 +540,7 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
     n = order.size
     ncells = start.size - 1
     off = np.zeros(n + 1, dtype=np.int64)
-    state = np.zeros((nt, 3), dtype=np.int64)
+    state = np.zeros((nt, 4), dtype=np.int64)
     # (about 1000 slots of each thread's range sampled; an odd stride, against aliasing
     # with a lattice's rows)
     stride = max(1, n // (1000 * nt)) | 1
@@ -542,10 +551,9 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
     slots = start[np.minimum((np.arange(nt) + 1) * chunk, ncells)] - first
     mean = state[:, 0].sum() / max(1, state[:, 1].sum())
     per = np.where(state[:, 1] > 0, state[:, 0] / np.maximum(state[:, 1], 1), mean)
-    # (a bound of one slot's writes, which a region keeps free, see _slot_lists: at most 18
-    # row segments of at most maxrow candidates each)
-    maxrow = 3 * int(np.diff(start).max()) + _PAD
-    spare = 18 * maxrow
+    # (room at a region's end for a slot's candidates, which bound its writes: twice the most
+    # of a sampled slot; a slot with more makes its region grow)
+    spare = 2 * int(state[:, 3].max()) + _PAD
     need = (_REGION_MARGIN * per * slots).astype(np.int64) + spare
     base = np.concatenate([[0], np.cumsum(need)[:-1]]).astype(np.int64)
     nbr = np.empty(int(need.sum()), dtype=np.uint32)
@@ -558,11 +566,12 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
         short = state[:, 0] < n
         if not short.any():
             break
-        # grow the regions that ran short to their filled part's rate over all their slots
+        # grow the regions that ran short to their filled part's rate over all their slots,
+        # with room for twice the most candidates of a slot met (the one that did not fit too)
         done = np.maximum(state[:, 0] - first, 1)
         filled = state[:, 1] - base
-        need = np.where(short, (1.1 * filled / done * slots).astype(np.int64) + 2 * spare,
-                        need)
+        room = 2 * np.maximum(state[:, 3], spare)
+        need = np.where(short, (1.1 * filled / done * slots).astype(np.int64) + room, need)
         new_base = np.concatenate([[0], np.cumsum(need)[:-1]]).astype(np.int64)
         grown = np.empty(int(need.sum()), dtype=np.uint32)
         for th in range(nt):
@@ -704,9 +713,11 @@ def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
         ncell3, _, cell = _cells(domain, pos, rmax)
         start, order = _sort_cells(cell, int(np.prod(ncell3)), pos[:, 0])
     else:
-        if cells.order.size != n or cells.size < rmax:
+        if (cells.order.size != n or cells.size < rmax
+                or not _sorted_in_cells(cells.start, np.ascontiguousarray(pos[:, 0]))):
             raise ValueError(f"cells of {cells.order.size} particles at cell size {cells.size!r} "
-                             f"do not fit {n} particles with radii up to {rmax!r}")
+                             f"do not fit {n} particles with radii up to {rmax!r} (positions in "
+                             "the cells' order?)")
         ncell3, start, order = cells.ncell, cells.start, np.arange(n)
     sp, sR2 = _gather(pos, R, order)
     nt = n_threads()
@@ -714,7 +725,7 @@ def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
         if _is_identity(order):
             return _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt)
         off = np.zeros(n + 1, dtype=np.int64)
-        state = np.zeros((nt, 3), dtype=np.int64)
+        state = np.zeros((nt, 4), dtype=np.int64)
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, np.empty(0, np.uint32),
                     _COUNT, 1, state, False, nt)
         np.cumsum(off, out=off)
@@ -733,6 +744,17 @@ def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
     pj = np.empty(offp[-1], dtype=np.int32)
     _cell_pairs(sp, sR2, start, nbrc, shift, mi, length3, order, offp, pi, pj, True)
     return _csr(pi, pj, n)
+
+
+@nb.njit(cache=True)
+def _sorted_in_cells(start, x):
+    """Whether ``x`` is non-decreasing inside each cell (a check that positions are in the
+    order of a :class:`CellOrder`)."""
+    for c in range(start.size - 1):
+        for s in range(start[c] + 1, start[c + 1]):
+            if x[s] < x[s - 1]:
+                return False
+    return True
 
 
 @dataclass(frozen=True)

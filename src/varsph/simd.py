@@ -19,19 +19,27 @@ _LANES = 8
 
 def _target_has_compress_store() -> bool:
     """Whether numba compiles for a CPU with AVX-512 F and VL (the features it compiles for:
-    ``NUMBA_CPU_FEATURES`` when set, else the host's, as numba itself decides)."""
-    import llvmlite.binding as llvm
+    ``NUMBA_CPU_FEATURES`` when set, else the host's as numba reports them, which honours
+    ``NUMBA_ENABLE_AVX=0``)."""
     from numba.core import config
+    from numba.core.codegen import get_host_cpu_features
 
     features = config.CPU_FEATURES
     if features is None:
-        features = llvm.get_host_cpu_features().flatten()
+        features = get_host_cpu_features()
     flags = set(features.split(","))
     return {"+avx512f", "+avx512vl"} <= flags
 
 
 COMPRESS_STORE: bool = _target_has_compress_store()
 """The compiled code's target has a compress-store instruction (AVX-512 F and VL)."""
+
+
+def _contiguous(a, dtype) -> bool:
+    """Whether the numba type ``a`` is a C-contiguous 1-D array of ``dtype`` (what the
+    intrinsics' vector loads assume)."""
+    return (isinstance(a, types.Array) and a.dtype == dtype and a.ndim == 1
+            and a.layout == "C")
 
 
 @intrinsic
@@ -44,9 +52,7 @@ def neighbours8(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs
     up to ``lo + 7``; ``out`` (uint32, contiguous) needs room for ``valid`` entries from ``w``;
     slots are below 2**31."""
     arr = (x, y, z, r2)
-    if not all(isinstance(a, types.Array) and a.dtype == types.float64 for a in arr):
-        return None
-    if not (isinstance(out, types.Array) and out.dtype == types.uint32):
+    if not all(_contiguous(a, types.float64) for a in arr) or not _contiguous(out, types.uint32):
         return None
     sig = types.int64(x, y, z, r2, types.int64, types.int64, types.float64, types.float64,
                       types.float64, types.float64, types.float64, types.float64, types.float64,
@@ -107,9 +113,8 @@ def compress8(typingctx, values, k, flags, j, valid, out, w):
     to ``out[w:]`` in order and return their number (uint32 ``values`` and ``out``, uint8
     ``flags``, contiguous and readable up to ``k + 7`` and ``j + 7``). ``out`` may be
     ``values`` with ``w <= k`` (the block is read before it is written)."""
-    if not (isinstance(values, types.Array) and values.dtype == types.uint32
-            and isinstance(out, types.Array) and out.dtype == types.uint32
-            and isinstance(flags, types.Array) and flags.dtype == types.uint8):
+    if not (_contiguous(values, types.uint32) and _contiguous(out, types.uint32)
+            and _contiguous(flags, types.uint8)):
         return None
     sig = types.int64(values, types.int64, flags, types.int64, types.int64, out, types.int64)
 

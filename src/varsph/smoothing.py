@@ -205,7 +205,7 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     """
     nw = 1 if x is None else 2
     n = H.size
-    props = np.zeros((n, 3))
+    props = np.empty((n, 3))  # (column 1, x, is read only when given)
     put_table(props, [(0, z), (2, 1.0 / H)] + ([] if x is None else [(1, x)]))
     if out is None:
         out = np.zeros((n, 2 * nw)) if active is not None else np.empty((n, 2 * nw))
