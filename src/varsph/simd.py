@@ -42,6 +42,20 @@ def _contiguous(a, dtype) -> bool:
             and a.layout == "C")
 
 
+def _store_kept(context, builder, out_type, out, w, values, mask):
+    """IR: write the lanes of the ``<8 x i32>`` ``values`` where ``mask`` is set to
+    ``out[w:]`` in order (``llvm.masked.compressstore``) and return their number (i64)."""
+    i8 = ir.IntType(8)
+    dst = builder.gep(context.make_array(out_type)(context, builder, out).data, [w])
+    store = cgutils.get_or_insert_function(
+        builder.module, ir.FunctionType(ir.VoidType(), [values.type, dst.type, mask.type]),
+        "llvm.masked.compressstore.v8i32")
+    builder.call(store, [values, dst, mask])
+    popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
+                                              "llvm.ctpop.i8")
+    return builder.zext(builder.call(popcount, [builder.bitcast(mask, i8)]), ir.IntType(64))
+
+
 @intrinsic
 def neighbours8(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out, w):
     """Test the slots ``t = lo .. lo + 7`` (``t - lo < valid``, ``t != s``) with
@@ -93,16 +107,7 @@ def neighbours8(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs
             builder.and_(builder.fcmp_ordered("<", d2, rmax),
                          builder.icmp_signed("<", lane, splat(builder.trunc(nv, i32), v8i))),
             builder.icmp_unsigned("!=", idx, splat(builder.trunc(s_, i32), v8i)))
-        dst = builder.gep(context.make_array(signature.args[14])(context, builder, aout).data,
-                          [w_])
-        store = cgutils.get_or_insert_function(
-            builder.module, ir.FunctionType(ir.VoidType(), [v8i, dst.type, mask.type]),
-            "llvm.masked.compressstore.v8i32")
-        builder.call(store, [idx, dst, mask])
-        i8 = ir.IntType(8)
-        popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
-                                                  "llvm.ctpop.i8")
-        return builder.zext(builder.call(popcount, [builder.bitcast(mask, i8)]), ir.IntType(64))
+        return _store_kept(context, builder, signature.args[14], aout, w_, idx, mask)
 
     return sig, codegen
 
@@ -139,14 +144,6 @@ def compress8(typingctx, values, k, flags, j, valid, out, w):
         vals = load8(0, avals, k_, v8i)
         keep = builder.and_(builder.icmp_unsigned("!=", load8(2, aflags, j_, v8b),
                                                   ir.Constant(v8b, None)), live)
-        dst = builder.gep(context.make_array(signature.args[5])(context, builder, aout).data,
-                          [w_])
-        store = cgutils.get_or_insert_function(
-            builder.module, ir.FunctionType(ir.VoidType(), [v8i, dst.type, keep.type]),
-            "llvm.masked.compressstore.v8i32")
-        builder.call(store, [vals, dst, keep])
-        popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
-                                                  "llvm.ctpop.i8")
-        return builder.zext(builder.call(popcount, [builder.bitcast(keep, i8)]), ir.IntType(64))
+        return _store_kept(context, builder, signature.args[5], aout, w_, vals, keep)
 
     return sig, codegen
