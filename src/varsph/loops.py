@@ -25,6 +25,7 @@ from numba import types
 from numba.extending import intrinsic
 
 from .domain import min_image, nearest_image
+from .threads import n_threads
 
 TERM_SIG = types.void(
     types.float64[::1],  # dx
@@ -326,6 +327,4 @@ def move_down(a: np.ndarray, src: int, dst: int, count: int) -> None:
         raise ValueError(f"cannot move {count} entries from {src} down to {dst} in {a.size}")
     if count == 0 or src == dst:
         return
-    from .threads import n_threads
-
     _move_down(a, src, dst, count, n_threads())

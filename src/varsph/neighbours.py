@@ -712,6 +712,7 @@ def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
     if cells is None:
         ncell3, _, cell = _cells(domain, pos, rmax)
         start, order = _sort_cells(cell, int(np.prod(ncell3)), pos[:, 0])
+        identity = _is_identity(order)
     else:
         if (cells.order.size != n or cells.size < rmax
                 or not _sorted_in_cells(cells.start, np.ascontiguousarray(pos[:, 0]))):
@@ -719,10 +720,11 @@ def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
                              f"do not fit {n} particles with radii up to {rmax!r} (positions in "
                              "the cells' order?)")
         ncell3, start, order = cells.ncell, cells.start, np.arange(n)
+        identity = True
     sp, sR2 = _gather(pos, R, order)
     nt = n_threads()
     if np.all((per3 == 0) | (ncell3 >= 3)):
-        if _is_identity(order):
+        if identity:
             return _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt)
         off = np.zeros(n + 1, dtype=np.int64)
         state = np.zeros((nt, 4), dtype=np.int64)

@@ -191,6 +191,14 @@ def _finish_sums(out, props, active, C, W0, dW0, d, nw, same):
             out[s, 2 * k + 1] = -cw * ih * out[s, 2 * k + 1] + wt * dW0 * ihd * ih
 
 
+def _sorted_weights(x: np.ndarray, z: np.ndarray,
+                    order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The weights ``(x, z)`` in the sorted frame ``order``, as float64; one array for both
+    when ``x is z`` (so that :func:`list_sums` sums them once)."""
+    zs = take_rows(np.asarray(z, dtype=np.float64), order)
+    return (zs if x is z else take_rows(np.asarray(x, dtype=np.float64), order)), zs
+
+
 def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray | None,
               kernel_id: int, d: int, active: np.ndarray | None = None,
               out: np.ndarray | None = None, derivatives: bool = True) -> np.ndarray:
@@ -343,8 +351,7 @@ def solve_smoothing_length(
     order = cells.order
     pos = take_rows(pos, order)
     H = take_rows(H, order)
-    zs = take_rows(np.asarray(z, dtype=np.float64), order)
-    xs = zs if x is z else take_rows(np.asarray(x, dtype=np.float64), order)
+    xs, zs = _sorted_weights(x, z, order)
     target = eta**d * zs
     R = np.minimum(_SEARCH * H, Rcap)
     lo = np.zeros(n)
@@ -408,9 +415,8 @@ def resum(sm: Smoothing, x: np.ndarray, z: np.ndarray, kernel_id: int, d: int,
     lists = sm.neighbour_lists()
     o = sm.order
     H = sm.gather(sm.H)
-    zs = sm.gather(np.asarray(z, dtype=np.float64))
-    S = list_sums(lists, H, zs, zs if x is z else sm.gather(np.asarray(x, dtype=np.float64)),
-                  kernel_id, d, derivatives=not fixed)
+    xs, zs = _sorted_weights(x, z, o)
+    S = list_sums(lists, H, zs, xs, kernel_id, d, derivatives=not fixed)
     return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, 0, fixed, o, lists)
 
 
@@ -426,8 +432,7 @@ def fixed_smoothing(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.
     o = cells.order
     Hs = take_rows(H, o)
     lists = NeighbourLists.build(domain, take_rows(pos, o), Hs, cells)
-    zs = take_rows(np.asarray(z, dtype=np.float64), o)
-    xs = zs if x is z else take_rows(np.asarray(x, dtype=np.float64), o)
+    xs, zs = _sorted_weights(x, z, o)
     S = list_sums(lists, Hs, zs, xs, kernel_id, domain.dimension,
                   derivatives=False)  # (fixed H: Omega = 1, psi = 0)
     return _from_sums(Hs, S[:, 0::2], S[:, 1::2], domain.dimension, None, None, 0, True, o, lists)
