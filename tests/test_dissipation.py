@@ -84,22 +84,26 @@ def test_bad_dissipation_settings():
                          [(None, "_IDEAL"), ({"alpha_u": 0.0}, "_VISCOUS"), (True, "_DISSIPATIVE")])
 @pytest.mark.parametrize("fixed_h", [False, True])
 @pytest.mark.parametrize("reference", ["mass", "entropy"])
+@pytest.mark.parametrize("uniform", [False, True])
 def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms, fixed_h,
-                                                 reference):
+                                                 reference, uniform):
     """The force pass compiled without the dissipation terms that are off (no dissipation; no
-    conduction) and with the flags that read the masses for the weights (mass reference) and
-    0 for psi (fixed H) gives the rates of the full, unflagged term, whose left-out parts are
-    exact zeros."""
+    conduction) and with the flags that read the masses for the weights (mass reference), 0
+    for psi (fixed H), and the particle's own H and alpha for the neighbour's (the same for
+    all: a uniform fixed H; no switch) gives the rates of the full, unflagged term, whose
+    left-out parts are exact zeros."""
     from varsph import newtonian
 
     base = _blob(3, reference)
     s = base.state
+    H = np.full(s.n, s.smoothing_length.mean())
+    if not uniform:
+        H *= np.random.default_rng(1).uniform(0.9, 1.1, s.n)
     sim = varsph.Simulation.from_arrays(s.positions, s.velocities, s.masses, base.internal_energy,
                                         dimension=3, dissipation=dissipation, reference=reference,
-                                        fixed_h=fixed_h,
-                                        smoothing_length=s.smoothing_length if fixed_h else None)
+                                        fixed_h=fixed_h, smoothing_length=H if fixed_h else None)
     if dissipation is not None:
-        sim.state.alpha = s.alpha
+        sim.state.alpha = np.full(s.n, 0.7) if uniform else s.alpha
     fast = sim.rates()
     chosen = []
     full = newtonian._force_pass
@@ -112,7 +116,9 @@ def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms
     sim.invalidate()
     ref = sim.rates()
     flags = ((newtonian._MASS_WEIGHTS if reference == "mass" else 0)
-             | (newtonian._NO_PSI if fixed_h else 0))
+             | (newtonian._NO_PSI if fixed_h else 0)
+             | (newtonian._EQUAL_H if uniform and fixed_h else 0)
+             | (newtonian._EQUAL_ALPHA if uniform and dissipation is not None else 0))
     assert chosen == [getattr(newtonian, terms) | flags]
     scale = np.abs(ref.acceleration).max()
     assert np.abs(fast.acceleration - ref.acceleration).max() < 1e-13 * scale

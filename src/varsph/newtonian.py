@@ -83,6 +83,13 @@ _MASS_WEIGHTS = 4
 table's ``x`` and ``z`` columns are not read."""
 _NO_PSI = 8
 """Flag of ``opt``: ``psi = 0`` for every particle (fixed H), so its column is not read."""
+_EQUAL_H = 16
+"""Flag of ``opt``: every particle has the same ``H`` (a uniform fixed smoothing length), so
+``F(r, H_b) = F(r, H_a)``: the kernel factor is computed once and the neighbour's ``H``
+columns are not read."""
+_EQUAL_ALPHA = 32
+"""Flag of ``opt``: every particle has the same viscosity parameter (no switch), so
+``alpha_ab = alpha_a`` and the neighbour's column is not read."""
 
 
 @nb.njit(inline="always")
@@ -95,16 +102,20 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     ``dy/dt`` (3), ``m du/dt`` from viscosity (4) and conduction (5) (SPEC §7, ``par[0]`` the
     conductivity parameter). ``opt & _TERMS`` says which dissipation terms are on: ``_IDEAL``
     (none: the ideal part alone), ``_VISCOUS`` (viscosity) or ``_DISSIPATIVE`` (viscosity and
-    conduction); the terms left out are exact zeros. The flags ``_MASS_WEIGHTS`` and
-    ``_NO_PSI`` read ``m`` for ``x`` and ``z`` and 0 for ``psi``: the same values, fewer
-    columns gathered. Every expression is symmetric under
+    conduction); the terms left out are exact zeros. The flags ``_MASS_WEIGHTS``, ``_NO_PSI``,
+    ``_EQUAL_H`` and ``_EQUAL_ALPHA`` read ``m`` for ``x`` and ``z``, 0 for ``psi``, and
+    ``a``'s own ``H`` and ``alpha`` for ``b``'s: the same values, fewer columns gathered
+    (and, with ``_EQUAL_H``, one kernel factor computed instead of two). Every expression is symmetric under
     ``a <-> b`` up to the sign of ``r_ab``, so the pair's force on ``b`` (computed from ``b``)
     is the opposite one. Zero beyond ``max(H_a, H_b)``.
     """
     r = np.sqrt(r2)
     inv_r = 1.0 / max(r, 1e-300)  # (one division for both kernel factors and the viscosity)
     F_a = props[s, _GCF] * w_dwq_iq(r * props[s, _GIH], props[s, _GH] * inv_r, kid, d)[1]
-    F_b = props[t, _GCF] * w_dwq_iq(r * props[t, _GIH], props[t, _GH] * inv_r, kid, d)[1]
+    if opt & _EQUAL_H:
+        F_b = F_a
+    else:
+        F_b = props[t, _GCF] * w_dwq_iq(r * props[t, _GIH], props[t, _GH] * inv_r, kid, d)[1]
     cx = _GM if opt & _MASS_WEIGHTS else _GX
     cz = _GM if opt & _MASS_WEIGHTS else _GZ
     psi_s = 0.0 if opt & _NO_PSI else props[s, _GPSI]
@@ -119,7 +130,8 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
         # (without a branch on the pair: alpha = 0 makes the viscous terms exact zeros)
         fv, heat, q = dissipation_pair(
             r, inv_r, vr, 0.5 * (F_a + F_b), props[s, _GM] * props[t, _GM],
-            0.5 * (props[s, _GRHO] + props[t, _GRHO]), 0.5 * (props[s, _GALPHA] + props[t, _GALPHA]),
+            0.5 * (props[s, _GRHO] + props[t, _GRHO]),
+            props[s, _GALPHA] if opt & _EQUAL_ALPHA else 0.5 * (props[s, _GALPHA] + props[t, _GALPHA]),
             props[s, _GC] + props[t, _GC], props[s, _GP] - props[t, _GP],
             props[s, _GU] - props[t, _GU], par[0], opt & _TERMS == _DISSIPATIVE)
         sp += fv
@@ -329,6 +341,10 @@ class NewtonianFormulation:
             opt |= _MASS_WEIGHTS
         if not sm.psi.any():
             opt |= _NO_PSI
+        if sm.H.min() == sm.H.max():  # (a uniform fixed H)
+            opt |= _EQUAL_H
+        if diss is not None and alpha.min() == alpha.max():  # (no switch)
+            opt |= _EQUAL_ALPHA
         _force_pass(self.kernel.id, d, opt)(lists.off, lists.nbr, lists.pos, lists.length,
                                             lists.inv_length, props, par, out_s, n_threads())
         del props  # (peak memory: the rates below are built without the table)
