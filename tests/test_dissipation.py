@@ -91,7 +91,8 @@ def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms
     conduction) and with the flags that read the masses for the weights (mass reference), 0
     for psi (fixed H), and the particle's own H and alpha for the neighbour's (the same for
     all: a uniform fixed H; no switch) gives the rates of the full, unflagged term, whose
-    left-out parts are exact zeros."""
+    left-out parts are exact zeros (and whose table columns that a variant does not read are
+    left unwritten for it)."""
     from varsph import newtonian
 
     base = _blob(3, reference)
@@ -106,13 +107,13 @@ def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms
         sim.state.alpha = np.full(s.n, 0.7) if uniform else s.alpha
     fast = sim.rates()
     chosen = []
-    full = newtonian._force_pass
+    options = newtonian._force_options
 
-    def always_full(kid, d, opt):
-        chosen.append(opt)
-        return full(kid, d, newtonian._DISSIPATIVE)
+    def always_full(*args):  # (the full term, and a table with every column written)
+        chosen.append(options(*args))
+        return newtonian._DISSIPATIVE
 
-    monkeypatch.setattr(newtonian, "_force_pass", always_full)
+    monkeypatch.setattr(newtonian, "_force_options", always_full)
     sim.invalidate()
     ref = sim.rates()
     flags = ((newtonian._MASS_WEIGHTS if reference == "mass" else 0)

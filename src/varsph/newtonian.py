@@ -139,6 +139,22 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
             acc[4] + heat, acc[5] + q)
 
 
+def _force_options(diss: Dissipation | None, x: np.ndarray, z: np.ndarray, masses: np.ndarray,
+                   sm: Smoothing, alpha: np.ndarray | None) -> int:
+    """``opt`` of :func:`force_gather_term` for a state: the dissipation terms that are on and
+    the flags that hold (the table then needs only the columns that this ``opt`` reads)."""
+    opt = _IDEAL if diss is None else _VISCOUS if diss.alpha_u == 0.0 else _DISSIPATIVE
+    if x is masses and z is masses:
+        opt |= _MASS_WEIGHTS
+    if not sm.psi.any():
+        opt |= _NO_PSI
+    if sm.H.min() == sm.H.max():  # (a uniform fixed H)
+        opt |= _EQUAL_H
+    if diss is not None and alpha.min() == alpha.max():  # (no switch)
+        opt |= _EQUAL_ALPHA
+    return opt
+
+
 @cache
 def _force_pass(kid: int, d: int, opt: int = _DISSIPATIVE):
     """The compiled :func:`force_gather_term` pass for kernel ``kid`` in ``d`` dimensions with
@@ -282,7 +298,7 @@ class NewtonianFormulation:
         if self.thermal == "entropy":
             A = thermal
             u = self.eos.internal_energy_from_entropy(rho, A)
-            P = self.eos.pressure_from_entropy(rho, A)
+            P = self.eos.pressure(rho, u)  # (= A rho**gamma, without a second power)
         else:
             u = thermal
             P = self.eos.pressure(rho, u)
@@ -321,30 +337,30 @@ class NewtonianFormulation:
         lists = _lists_of(domain, positions, sm)
         o = sm.order
         release_free_memory(n)  # (peak memory: before the table)
+        opt = _force_options(diss, x, z, masses, sm, alpha)
         props = np.empty((n, _GROWS))  # (the sorted frame: slot s is particle o[s])
-        props[:, _GV + d:] = 0.0  # (the velocity beyond the dimension; the rest is written)
+        props[:, _GV + d:] = 0.0  # (the velocity beyond the dimension)
         ih = 1.0 / sm.H
         cf = NORM[self.kernel.id, d - 1] * ih  # C_d / H**(d + 2)
         for _ in range(d + 1):
             cf *= ih
-        columns = [(_GM, masses), (_GX, x), (_GZ, z), (_GPSI, sm.psi), (_GQ, Q), (_GH, sm.H),
-                   (_GIH, ih), (_GCF, cf), (_GRHO, rho), (_GC, c), (_GP, P), (_GU, u),
+        # (the columns the pass reads: the others are left unwritten)
+        columns = [(_GM, masses), (_GQ, Q), (_GH, sm.H), (_GIH, ih), (_GCF, cf),
                    (_GV, velocities)]
-        # (alpha is 0 without dissipation, where it is not read)
-        columns.append((_GALPHA, alpha if diss is not None else np.zeros(n)))
+        if not opt & _MASS_WEIGHTS:
+            columns += [(_GX, x), (_GZ, z)]
+        if not opt & _NO_PSI:
+            columns.append((_GPSI, sm.psi))
+        if opt & _TERMS != _IDEAL:
+            # (alpha = 0 makes the viscous terms exact zeros where dissipation is off)
+            columns += [(_GRHO, rho), (_GC, c),
+                        (_GALPHA, alpha if diss is not None else np.zeros(n))]
+        if opt & _TERMS == _DISSIPATIVE:
+            columns += [(_GP, P), (_GU, u)]
         put_table(props, columns, o)
         del columns, ih, cf  # (peak memory)
         par = np.array([0.0 if diss is None else diss.alpha_u])
         out_s = np.empty((n, 6))  # (every row is written)
-        opt = (_IDEAL if diss is None else _VISCOUS if diss.alpha_u == 0.0 else _DISSIPATIVE)
-        if x is masses and z is masses:
-            opt |= _MASS_WEIGHTS
-        if not sm.psi.any():
-            opt |= _NO_PSI
-        if sm.H.min() == sm.H.max():  # (a uniform fixed H)
-            opt |= _EQUAL_H
-        if diss is not None and alpha.min() == alpha.max():  # (no switch)
-            opt |= _EQUAL_ALPHA
         _force_pass(self.kernel.id, d, opt)(lists.off, lists.nbr, lists.pos, lists.length,
                                             lists.inv_length, props, par, out_s, n_threads())
         del props  # (peak memory: the rates below are built without the table)
@@ -366,8 +382,9 @@ class NewtonianFormulation:
             rates.alpha = alpha
             rates.dalpha_dt = diss.alpha_rate(alpha, div_v, sm.H, c)
             if self.thermal == "entropy":
-                # SPEC §7: dA/dt = (gamma - 1) / rho^(gamma - 1) du/dt|diss
-                rates.dthermal_dt = (self.gamma - 1.0) / rho ** (self.gamma - 1.0) * du_diss
+                # SPEC §7: dA/dt = (gamma - 1) / rho^(gamma - 1) du/dt|diss, where
+                # (gamma - 1) / rho^(gamma - 1) = A / u (ideal gas; no power computed)
+                rates.dthermal_dt = A / u * du_diss
         if self.thermal == "internal_energy":
             rates.dthermal_dt = rates.du_dt
         return rates
