@@ -104,10 +104,10 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     (none: the ideal part alone), ``_VISCOUS`` (viscosity) or ``_DISSIPATIVE`` (viscosity and
     conduction); the terms left out are exact zeros. The flags ``_MASS_WEIGHTS``, ``_NO_PSI``,
     ``_EQUAL_H`` and ``_EQUAL_ALPHA`` read ``m`` for ``x`` and ``z``, 0 for ``psi``, and
-    ``a``'s own ``H`` and ``alpha`` for ``b``'s: the same values, fewer columns gathered
-    (and, with ``_EQUAL_H``, one kernel factor computed instead of two). Every expression is symmetric under
-    ``a <-> b`` up to the sign of ``r_ab``, so the pair's force on ``b`` (computed from ``b``)
-    is the opposite one. Zero beyond ``max(H_a, H_b)``.
+    ``a``'s own ``H`` and ``alpha`` for ``b``'s: the same values, fewer columns gathered (and,
+    with ``_EQUAL_H``, one kernel factor computed instead of two). Every expression is
+    symmetric under ``a <-> b`` up to the sign of ``r_ab``, so the pair's force on ``b``
+    (computed from ``b``) is the opposite one. Zero beyond ``max(H_a, H_b)``.
     """
     r = np.sqrt(r2)
     inv_r = 1.0 / max(r, 1e-300)  # (one division for both kernel factors and the viscosity)

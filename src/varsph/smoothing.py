@@ -388,11 +388,14 @@ def solve_smoothing_length(
     # pairs within max(H_i, H_j) (the candidates beyond add exact zeros).
     S = list_sums(lists, H, zs, xs, kernel_id, d)
     lists.compact(domain, H)
-    return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, total_iter, False, order, lists)
+    return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, total_iter, False, order, lists,
+                      xs is zs)
 
 
-def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None):
-    """The :class:`Smoothing` of sums in the sorted frame ``order`` (arrays back in particle order)."""
+def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None, same=False):
+    """The :class:`Smoothing` of sums in the sorted frame ``order`` (arrays back in particle
+    order). ``same``: the two weights were one array, so ``n_tilde`` equals ``y`` (scattered
+    once)."""
     n_tilde, y = S[:, 0], S[:, 1]
     if fixed:  # (constants: made in particle order, not scattered)
         omega, psi = np.ones_like(H), np.zeros_like(H)
@@ -402,8 +405,10 @@ def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None):
     sm = Smoothing(H=H, y=y, n_tilde=n_tilde, omega=omega, psi=psi, order=order,
                    iterations=iterations, lists=lists,
                    slot_pairs=None if si is None else (si, sj))
-    for name in ("H", "y", "n_tilde") + (() if fixed else ("omega", "psi")):
+    for name in ("H", "y") + (() if same else ("n_tilde",)) + (() if fixed else ("omega", "psi")):
         setattr(sm, name, sm.scatter(getattr(sm, name)))
+    if same:
+        sm.n_tilde = sm.y.copy()
     return sm
 
 
@@ -417,7 +422,7 @@ def resum(sm: Smoothing, x: np.ndarray, z: np.ndarray, kernel_id: int, d: int,
     H = sm.gather(sm.H)
     xs, zs = _sorted_weights(x, z, o)
     S = list_sums(lists, H, zs, xs, kernel_id, d, derivatives=not fixed)
-    return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, 0, fixed, o, lists)
+    return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, 0, fixed, o, lists, xs is zs)
 
 
 def fixed_smoothing(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.ndarray,
@@ -435,4 +440,5 @@ def fixed_smoothing(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.
     xs, zs = _sorted_weights(x, z, o)
     S = list_sums(lists, Hs, zs, xs, kernel_id, domain.dimension,
                   derivatives=False)  # (fixed H: Omega = 1, psi = 0)
-    return _from_sums(Hs, S[:, 0::2], S[:, 1::2], domain.dimension, None, None, 0, True, o, lists)
+    return _from_sums(Hs, S[:, 0::2], S[:, 1::2], domain.dimension, None, None, 0, True, o, lists,
+                      xs is zs)
