@@ -10,10 +10,16 @@ from hypothesis import strategies as st
 from varsph.domain import Domain
 from varsph.errors import StateError
 from varsph.neighbours import (
+    _FILL_COMPRESS,
+    _FILL_PACKED,
+    _FILL_PORTABLE,
     NeighbourLists,
     brute_force_pairs,
     find_pairs,
 )
+
+_FILLS = {"compress": _FILL_COMPRESS, "packed": _FILL_PACKED, "portable": _FILL_PORTABLE}
+"""The list fills of :func:`varsph.neighbours._slot_lists` (the same lists each way)."""
 
 
 @st.composite
@@ -115,12 +121,13 @@ def test_neighbour_lists_hold_each_pair_both_ways(case, shrink):
 @pytest.mark.parametrize("periodic", [True, False, "mixed"])
 @pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("margin", [1.05, 0.01])
-@pytest.mark.parametrize("vector", [True, False])
-def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, vector, monkeypatch):
+@pytest.mark.parametrize("fill", ["compress", "packed", "portable"])
+def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, fill, monkeypatch):
     """Positions already in the binning's cell order take the fill without a count (each
     thread appends to its own region; ``margin`` 0.01: every region runs short and is grown),
-    through the compress-store blocks (``vector``; on a CPU without the instruction LLVM
-    emulates it) or the portable loops (rejected candidates overwritten by the next write);
+    through the compress-store blocks (on a CPU without the instruction LLVM emulates it), the
+    packed-lanes blocks (8 entries written per block, past a region's filled part too) or the
+    portable loops (rejected candidates overwritten by the next write);
     with isolated particles (empty lists, also at the end of a thread's range) and clumps, on
     1 and 2 threads, the lists are exactly the brute-force pairs both ways, in the same order
     for any thread count."""
@@ -129,7 +136,7 @@ def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, vector, mon
     from varsph import neighbours
     from varsph.neighbours import spatial_order
     monkeypatch.setattr(neighbours, "_REGION_MARGIN", margin)
-    monkeypatch.setattr(neighbours, "_COMPRESS", vector)
+    monkeypatch.setattr(neighbours, "_FILL", _FILLS[fill])
 
     rng = np.random.default_rng(7 * d + threads)
     per = [k % 2 == 0 for k in range(d)] if periodic == "mixed" else periodic
@@ -219,11 +226,12 @@ def test_neighbour_lists_over_many_row_blocks(periodic):
 
 
 def test_compress_store_lists_equal_the_portable_ones(monkeypatch):
-    """The vector fill (:func:`varsph.simd.neighbours8`) and compaction
-    (:func:`varsph.simd.compress8`) and the portable loops give the same lists in the same
-    order, bit for bit (on a CPU without compress-store too: LLVM emulates it): on a lattice
-    with pairs at exactly r = R (across the periodic boundary too) and on random points with
-    unequal radii, in 1-D to 3-D."""
+    """The vector fills (:func:`varsph.simd.neighbours8`, compress-store, and
+    :func:`varsph.simd.neighbours8_packed`/``neighbours8_unshifted``, packed lanes), the vector
+    compaction (:func:`varsph.simd.compress8`) and the portable loops give the same lists in
+    the same order, bit for bit (on a CPU without compress-store too: LLVM emulates it): on a
+    lattice with pairs at exactly r = R (across the periodic boundary too) and on random
+    points with unequal radii, in 1-D to 3-D."""
     from varsph import neighbours
     from varsph.neighbours import spatial_order
     rng = np.random.default_rng(11)
@@ -239,15 +247,53 @@ def test_compress_store_lists_equal_the_portable_ones(monkeypatch):
         dom = Domain(d, box=[1.0] * d, periodic=True)
         x = np.ascontiguousarray(x[spatial_order(dom, x, float(R.max()))])
         got = {}
-        for vector in (True, False):
+        for fill, vector in (("compress", True), ("packed", True), ("portable", False)):
+            monkeypatch.setattr(neighbours, "_FILL", _FILLS[fill])
             monkeypatch.setattr(neighbours, "_COMPRESS", vector)
             lists = NeighbourLists.build(dom, x, R)
             full = (lists.off.copy(), lists.nbr.copy())
             lists.compact(dom, 0.8 * R)  # (the compaction's blocks of 8 and its scalar rest)
-            got[vector] = full + (lists.off, lists.nbr)
-        assert 0 < got[True][3].size < got[True][1].size
-        for a, b in zip(got[True], got[False], strict=True):
-            assert np.array_equal(a, b)
+            got[fill] = full + (lists.off, lists.nbr)
+        assert 0 < got["portable"][3].size < got["portable"][1].size
+        for fill in ("compress", "packed"):
+            for a, b in zip(got[fill], got["portable"], strict=True):
+                assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("fill", ["compress", "packed", "portable"])
+def test_the_fill_writes_nothing_past_its_region(fill):
+    """A thread's region of the one-pass fill (``_APPEND``) ending at ``end``: the fill stops
+    before a slot whose candidates (a bound of its writes, the packed blocks' 8-entry stores
+    included) might not fit, writes nothing at or past ``end`` (sentinels there stay), and the
+    lists it wrote are the first ones of the full lists."""
+    from varsph import neighbours as nbm
+    from varsph.neighbours import neighbour_lists, spatial_order
+
+    rng = np.random.default_rng(3)
+    n = 3000
+    dom = Domain(3, box=[1.0] * 3, periodic=True)
+    x = rng.random((n, 3))
+    # (few candidates a slot, some with none: a block's 8-entry store then reaches past them)
+    R = rng.uniform(0.3, 1.0, n) * 0.7 * n ** (-1.0 / 3.0)
+    x = np.ascontiguousarray(x[spatial_order(dom, x, float(R.max()))])
+    off_all, nbr_all = neighbour_lists(dom, x, R)
+    pos, R3, per3, length3 = nbm._checked(dom, x, R)
+    ncell3, _, cell = nbm._cells(dom, pos, float(R3.max()))
+    start, order = nbm._sort_cells(cell, int(np.prod(ncell3)), pos[:, 0])
+    assert np.array_equal(order, np.arange(n))
+    sp, sR2 = nbm._gather(pos, R3, order)
+    sentinel = np.uint32(2**32 - 1)
+    for end in (0, 7, 20, 101, 333, 1001):
+        nbr = np.full(end + 64, sentinel, dtype=np.uint32)
+        off = np.zeros(n + 1, dtype=np.int64)
+        state = np.array([[0, 0, end, 0]], dtype=np.int64)
+        nbm._slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, nbm._APPEND, 1,
+                        state, _FILLS[fill], 1)
+        stop, filled = int(state[0, 0]), int(state[0, 1])
+        assert 0 <= stop < n and filled <= end
+        assert np.all(nbr[end:] == sentinel)
+        assert filled == off_all[stop] and np.array_equal(off[1:stop + 1], np.diff(off_all[:stop + 1]))
+        assert np.array_equal(nbr[:filled], nbr_all[:filled])
 
 
 def test_lists_from_a_given_cell_order_equal_a_fresh_binning():

@@ -7,7 +7,7 @@ import numba as nb
 import numpy as np
 import pytest
 
-from varsph.simd import compress8, neighbours8
+from varsph.simd import compress8, neighbours8, neighbours8_packed, neighbours8_unshifted
 
 
 @nb.njit
@@ -36,30 +36,44 @@ def test_compress8_keeps_the_flagged_entries_in_order(n):
 
 
 @nb.njit
-def _test_all(x, y, z, r2, lo, valid, p, sh, Rs2, s, out):
-    return neighbours8(x, y, z, r2, lo, valid, p[0], p[1], p[2], sh[0], sh[1], sh[2], Rs2, s,
-                       out, 0)
+def _test_all(x, y, z, r2, lo, valid, p, sh, Rs2, s, out, w, how):
+    if how == 0:
+        return neighbours8(x, y, z, r2, lo, valid, p[0], p[1], p[2], sh[0], sh[1], sh[2], Rs2,
+                           s, out, w)
+    if how == 1:
+        return neighbours8_packed(x, y, z, r2, lo, valid, p[0], p[1], p[2], sh[0], sh[1],
+                                  sh[2], Rs2, s, out, w)
+    return neighbours8_unshifted(x, y, z, r2, lo, valid, p[0], p[1], p[2], sh[0], sh[1], sh[2],
+                                 Rs2, s, out, w)
 
 
-def test_neighbours8_equals_the_scalar_test():
+@pytest.mark.parametrize("how", ["compress", "packed", "unshifted"])
+def test_neighbours8_equals_the_scalar_test(how):
     """The slots of a block with ``((p - x_t) - shift)**2`` summed below ``max(Rs2, r2_t)``,
     ``t - lo < valid`` and ``t != s``, in order: equal to the test in float64 numpy, with
-    entries at exactly the radius (not taken)."""
+    entries at exactly the radius (not taken), ``valid`` from below 0 to above 8 and ``s``
+    in, before and after the block. The compress-store writes only the passing entries, the
+    packed lanes exactly the 8 entries from ``w``; the unshifted test takes zero shifts."""
     rng = np.random.default_rng(5)
-    for trial in range(300):
+    code = {"compress": 0, "packed": 1, "unshifted": 2}[how]
+    for trial in range(600):
         m = 40
         x, y, z = (rng.integers(0, 8, m) / 8.0 for _ in range(3))  # (exact squares: ties)
         r2 = rng.choice([0.0, 0.0625, 0.25], m)
         p = rng.integers(0, 8, 3) / 8.0
-        sh = rng.choice([-1.0, 0.0, 1.0], 3)
+        sh = rng.choice([-1.0, 0.0, 1.0], 3) if how != "unshifted" else np.zeros(3)
         Rs2 = float(rng.choice([0.0625, 0.25]))
         lo = int(rng.integers(0, m - 8))
-        valid = int(rng.integers(0, 10))
-        s = int(rng.integers(lo, lo + 8)) if trial % 2 else -1
-        out = np.zeros(8, dtype=np.uint32)
-        got = _test_all(x, y, z, r2, lo, valid, p, sh, Rs2, s, out)
+        valid = int(rng.integers(-2, 12))
+        s = int(rng.integers(lo - 10, lo + 10)) if trial % 2 else -1
+        w = int(rng.integers(0, 4))
+        out = np.full(16, 12345, dtype=np.uint32)
+        got = _test_all(x, y, z, r2, lo, valid, p, sh, Rs2, s, out, w, code)
         t = np.arange(lo, lo + 8)
         d2 = ((p[0] - x[t]) - sh[0])**2 + ((p[1] - y[t]) - sh[1])**2 + ((p[2] - z[t]) - sh[2])**2
         want = t[(d2 < np.maximum(Rs2, r2[t])) & (t - lo < valid) & (t != s)]
         assert got == want.size
-        assert np.array_equal(out[:got], want)
+        assert np.array_equal(out[w:w + got], want)
+        assert np.all(out[:w] == 12345)  # (nothing before w is written)
+        past = out[w + (got if how == "compress" else 8):]
+        assert np.all(past == 12345)

@@ -19,7 +19,7 @@ import numpy as np
 from .domain import Domain, nearest_image
 from .errors import StateError
 from .loops import move_down
-from .simd import COMPRESS_STORE, compress8, neighbours8
+from .simd import COMPRESS_STORE, compress8, neighbours8, neighbours8_packed, neighbours8_unshifted
 from .threads import n_threads
 
 _CELL_MARGIN = 1e-7
@@ -363,7 +363,7 @@ the lists of an identity order into per-thread regions without counting first.""
 
 @nb.njit(cache=True, parallel=True, fastmath={"nsz"})
 def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, stride, state,
-                vec, nt):
+                fill, nt):
     """Find every slot's neighbours ``t != s`` with ``r**2 < max(R_s, R_t)**2``.
 
     Slots are the cell order of ``sp``/``sR2``. The candidates of a slot are, in each row range
@@ -381,12 +381,15 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, 
       or the next slot's candidates (a bound of its writes) exceed the room left in the region
       (which ends at entry ``state[th, 2]``); it leaves the next slot and entry there, the
       most candidates of a slot it met (that one included) in ``state[th, 3]``, and
-      ``off[s + 1]`` = slot ``s``'s length. With
-      ``vec`` (:data:`varsph.simd.COMPRESS_STORE`) each block of 8 candidates is tested and
-      its neighbours written in vector code (:func:`varsph.simd.neighbours8`). Without, the
-      write is branch-free: the tests of a row range go to a small buffer (a loop that
+      ``off[s + 1]`` = slot ``s``'s length. ``fill`` says how (the same lists each way):
+      ``_FILL_COMPRESS`` (:data:`varsph.simd.COMPRESS_STORE`) tests each block of 8
+      candidates and writes its neighbours in vector code (:func:`varsph.simd.neighbours8`,
+      one compress-store); ``_FILL_PACKED`` the same with the packed lanes from a table and
+      an 8-lane store (:func:`varsph.simd.neighbours8_packed`, any CPU); ``_FILL_PORTABLE``
+      is branch-free scalar code: the tests of a row range go to a small buffer (a loop that
       vectorises), then every candidate is written at the next free entry, which advances
-      only for a neighbour, so a rejected candidate is overwritten by the next write.
+      only for a neighbour, so a rejected candidate is overwritten by the next write. A
+      slot's writes reach at most its candidates + 8 entries past its start.
     """
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
     ncells = nx * ny * nz
@@ -442,7 +445,8 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, 
                         phi[g] += 1
                     total += phi[g] - plo[g]
                 most = max(most, np.int64(total))
-                if mode == _APPEND and w + np.int64(total) > end:  # (a bound of the writes)
+                # (a bound of the writes: the candidates and a packed block's spill)
+                if mode == _APPEND and w + np.int64(total) + _PAD > end:
                     first = s
                     stop = True
                     break
@@ -473,10 +477,18 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, 
                             if _is_neighbour(x, y, z, sR2, t, us, x0, y0, z0, shx, shy, shz, Rs2):
                                 nbr[ws + cnt] = order[t]
                                 cnt += 1
-                    elif vec:
+                    elif fill == _FILL_COMPRESS:
                         for b in range(0, ln, 8):
                             w += neighbours8(x, y, z, sR2, lo + b, ln - b, x0, y0, z0, shx, shy,
                                              shz, Rs2, us, nbr, w)
+                    elif fill == _FILL_PACKED and shx == 0.0 and shy == 0.0 and shz == 0.0:
+                        for b in range(0, ln, 8):  # (no image shift: none subtracted)
+                            w += neighbours8_unshifted(x, y, z, sR2, lo + b, ln - b, x0, y0,
+                                                       z0, shx, shy, shz, Rs2, us, nbr, w)
+                    elif fill == _FILL_PACKED:
+                        for b in range(0, ln, 8):
+                            w += neighbours8_packed(x, y, z, sR2, lo + b, ln - b, x0, y0, z0,
+                                                    shx, shy, shz, Rs2, us, nbr, w)
                     else:
                         for j in range(lnp):
                             t = lo + j
@@ -523,8 +535,15 @@ def _join_regions(nbr, state, base):
     return w
 
 
+_FILL_PORTABLE, _FILL_COMPRESS, _FILL_PACKED = 0, 1, 2
+"""How :func:`_slot_lists` writes the lists in cell order (the same lists each way)."""
+
+_FILL = _FILL_COMPRESS if COMPRESS_STORE else _FILL_PACKED
+"""The list fill: a compress-store where the target has one, else the packed-lanes table
+(faster than the portable loops on every CPU measured: docs/engine.md)."""
+
 _COMPRESS = COMPRESS_STORE
-"""Write the lists with :func:`varsph.simd.neighbours8` (the target has a compress-store);
+"""Compact the lists with :func:`varsph.simd.compress8` (the target has a compress-store);
 else the portable loops (the same lists)."""
 
 _REGION_MARGIN = 1.05
@@ -545,7 +564,7 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
     # with a lattice's rows)
     stride = max(1, n // (1000 * nt)) | 1
     _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, np.empty(0, np.uint32),
-                _COUNT, stride, state, False, nt)
+                _COUNT, stride, state, _FILL_PORTABLE, nt)
     chunk = (ncells + nt - 1) // nt
     first = start[np.minimum(np.arange(nt) * chunk, ncells)]
     slots = start[np.minimum((np.arange(nt) + 1) * chunk, ncells)] - first
@@ -562,7 +581,7 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
     state[:, 2] = base + need
     while True:
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, _APPEND, 1, state,
-                    _COMPRESS, nt)
+                    _FILL, nt)
         short = state[:, 0] < n
         if not short.any():
             break
@@ -729,11 +748,11 @@ def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
         off = np.zeros(n + 1, dtype=np.int64)
         state = np.zeros((nt, 4), dtype=np.int64)
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, np.empty(0, np.uint32),
-                    _COUNT, 1, state, False, nt)
+                    _COUNT, 1, state, _FILL_PORTABLE, nt)
         np.cumsum(off, out=off)
         nbr = np.empty(off[-1], dtype=np.uint32)
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, _WRITE, 1, state,
-                    False, nt)
+                    _FILL_PORTABLE, nt)
         return off, nbr
     # small periodic boxes (fewer than 3 cells along an axis): explicit stencil, minimum image,
     # each pair once, then the lists

@@ -1,10 +1,12 @@
 """Vector code the compiler does not find by itself: the list search's test of 8 consecutive
-candidate slots with their neighbours' indices compress-stored (``llvm.masked.compressstore``,
-one ``vpcompressd`` with AVX-512).
+candidate slots with their neighbours' indices written in order, either compress-stored
+(``llvm.masked.compressstore``, one ``vpcompressd`` with AVX-512: :func:`neighbours8`) or, on
+any CPU, as the block's first slot plus a row of a table of packed lane numbers, with one
+8-lane store (:func:`neighbours8_packed`, :func:`neighbours8_unshifted`).
 
-:data:`COMPRESS_STORE` says whether the compiled code's target has the instruction; without it
-LLVM expands the intrinsic into scalar code, slower than the portable loops, which the callers
-then use instead. This module knows no physics.
+:data:`COMPRESS_STORE` says whether the compiled code's target has the compress instruction;
+without it LLVM expands the intrinsic into scalar code, slower than the packed lanes, which
+the list search then uses instead. This module knows no physics.
 """
 
 from __future__ import annotations
@@ -56,15 +58,21 @@ def _store_kept(context, builder, out_type, out, w, values, mask):
     return builder.zext(builder.call(popcount, [builder.bitcast(mask, i8)]), ir.IntType(64))
 
 
-@intrinsic
-def neighbours8(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out, w):
-    """Test the slots ``t = lo .. lo + 7`` (``t - lo < valid``, ``t != s``) with
-    ``((x0 - x[t]) - shx)**2 + ((y0 - y[t]) - shy)**2 + ((z0 - z[t]) - shz)**2 <
-    max(Rs2, r2[t])`` (the same operations as the scalar test, in the same order, no fused
-    multiply-add: the same results), write the passing ``t`` (uint32) to ``out[w:]`` in order
-    and return their number. ``x``, ``y``, ``z``, ``r2`` are contiguous float64 arrays readable
-    up to ``lo + 7``; ``out`` (uint32, contiguous) needs room for ``valid`` entries from ``w``;
-    slots are below 2**31."""
+def _packed_lanes() -> ir.Constant:
+    """The ``[256 x <8 x i32>]`` table whose row ``m`` lists the set bits of ``m`` (lane
+    numbers, ascending), then zeros: the left-packed lanes of a block with the mask ``m``."""
+    i32 = ir.IntType(32)
+    rows = []
+    for m in range(1 << _LANES):
+        lanes = [k for k in range(_LANES) if m >> k & 1]
+        lanes += [0] * (_LANES - len(lanes))
+        rows.append(ir.Constant(ir.VectorType(i32, _LANES), lanes))
+    return ir.Constant(ir.ArrayType(ir.VectorType(i32, _LANES), 1 << _LANES), rows)
+
+
+def _neighbours8_compress(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s,
+                          out, w):
+    """The intrinsic :func:`neighbours8`: the test in 8 lanes, one compress-store."""
     arr = (x, y, z, r2)
     if not all(_contiguous(a, types.float64) for a in arr) or not _contiguous(out, types.uint32):
         return None
@@ -110,6 +118,131 @@ def neighbours8(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs
         return _store_kept(context, builder, signature.args[14], aout, w_, idx, mask)
 
     return sig, codegen
+
+
+def _packed_lanes() -> ir.Constant:
+    """The ``[256 x <8 x i32>]`` table whose row ``m`` lists the set bits of ``m`` (lane
+    numbers, ascending), then zeros: the left-packed lanes of a block with the mask ``m``."""
+    i32 = ir.IntType(32)
+    rows = []
+    for m in range(1 << _LANES):
+        lanes = [k for k in range(_LANES) if m >> k & 1]
+        lanes += [0] * (_LANES - len(lanes))
+        rows.append(ir.Constant(ir.VectorType(i32, _LANES), lanes))
+    return ir.Constant(ir.ArrayType(ir.VectorType(i32, _LANES), 1 << _LANES), rows)
+
+
+def _neighbours8_packed(shifted: bool):
+    """The intrinsic :func:`neighbours8_packed` (``shifted``) or
+    :func:`neighbours8_unshifted`: the test in two halves of 4 lanes (each one vector compare
+    and its sign bits), the block's valid lanes and ``t != s`` on the 8-bit mask, the passing
+    slots from a table of packed lanes, one 8-lane store."""
+
+    def typer(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out, w):
+        arr = (x, y, z, r2)
+        if not all(_contiguous(a, types.float64) for a in arr) or not _contiguous(out,
+                                                                                  types.uint32):
+            return None
+        sig = types.int64(x, y, z, r2, types.int64, types.int64, types.float64, types.float64,
+                          types.float64, types.float64, types.float64, types.float64,
+                          types.float64, types.int64, out, types.int64)
+
+        def codegen(context, builder, signature, args):
+            ax, ay, az, ar, lo_, nv, x0_, y0_, z0_, sx, sy, sz, R2, s_, aout, w_ = args
+            f64 = ir.DoubleType()
+            i4 = ir.IntType(4)
+            i8 = ir.IntType(8)
+            i32 = ir.IntType(32)
+            i64 = ir.IntType(64)
+            half = _LANES // 2
+            v4d = ir.VectorType(f64, half)
+            v8i = ir.VectorType(i32, _LANES)
+
+            def splat(value, vt, n):
+                undef = ir.Constant(vt, ir.Undefined)
+                v = builder.insert_element(undef, value, ir.Constant(i32, 0))
+                return builder.shuffle_vector(v, undef, ir.Constant(ir.VectorType(i32, n),
+                                                                    [0] * n))
+
+            def load4(k, a, at):
+                data = context.make_array(signature.args[k])(context, builder, a).data
+                ld = builder.load(builder.bitcast(builder.gep(data, [at]), v4d.as_pointer()))
+                ld.align = 8
+                return ld
+
+            rs = splat(R2, v4d, half)
+            bits = ir.Constant(i32, 0)
+            for h in range(2):
+                at = builder.add(lo_, ir.Constant(i64, h * half))
+
+                def sep(c0, k, a, sh, at=at):  # (c0 - c[t]) - shift; a zero shift is exact
+                    d = builder.fsub(splat(c0, v4d, half), load4(k, a, at))
+                    return builder.fsub(d, splat(sh, v4d, half)) if shifted else d
+
+                dx = sep(x0_, 0, ax, sx)
+                dy = sep(y0_, 1, ay, sy)
+                dz = sep(z0_, 2, az, sz)
+                d2 = builder.fadd(builder.fadd(builder.fmul(dx, dx), builder.fmul(dy, dy)),
+                                  builder.fmul(dz, dz))
+                rt = load4(3, ar, at)
+                rmax = builder.select(builder.fcmp_ordered(">", rs, rt), rs, rt)
+                m = builder.zext(builder.bitcast(builder.fcmp_ordered("<", d2, rmax), i4), i32)
+                bits = builder.or_(bits, builder.shl(m, ir.Constant(i32, h * half)))
+            # the valid lanes (valid >= 8: all) and t != s (bit s - lo, when in the block)
+            full = ir.Constant(i64, _LANES)
+            nvc = builder.select(builder.icmp_signed("<", nv, full), nv, full)
+            nvc = builder.select(builder.icmp_signed(">", nvc, ir.Constant(i64, 0)), nvc,
+                                 ir.Constant(i64, 0))
+            live = builder.sub(builder.shl(ir.Constant(i64, 1), nvc), ir.Constant(i64, 1))
+            k = builder.sub(s_, lo_)
+            own = builder.select(builder.icmp_unsigned("<", k, full),
+                                 builder.shl(ir.Constant(i64, 1), k), ir.Constant(i64, 0))
+            keep = builder.and_(builder.and_(builder.zext(bits, i64), live), builder.not_(own))
+            table = context.insert_unique_const(builder.module, "varsph.simd.packed_lanes",
+                                                _packed_lanes())
+            table.align = 32
+            lanes = builder.load(builder.gep(table, [ir.Constant(i64, 0), keep]))
+            lanes.align = 32
+            dst = builder.gep(context.make_array(signature.args[14])(context, builder, aout).data,
+                              [w_])
+            slots = builder.add(splat(builder.trunc(lo_, i32), v8i, _LANES), lanes)
+            st = builder.store(slots, builder.bitcast(dst, v8i.as_pointer()))
+            st.align = 4
+            popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
+                                                      "llvm.ctpop.i8")
+            return builder.zext(builder.call(popcount, [builder.trunc(keep, i8)]), i64)
+
+        return sig, codegen
+
+    return typer
+
+
+_TEST_DOC = """Test the slots ``t = lo .. lo + 7`` (``t - lo < valid``, ``t != s``) with
+    ``((x0 - x[t]) - shx)**2 + ((y0 - y[t]) - shy)**2 + ((z0 - z[t]) - shz)**2 <
+    max(Rs2, r2[t])`` (the same operations as the scalar test, in the same order, no fused
+    multiply-add: the same results), write the passing ``t`` (uint32) to ``out[w:]`` in order
+    and return their number. ``x``, ``y``, ``z``, ``r2`` are contiguous float64 arrays readable
+    up to ``lo + 7``; slots are below 2**31."""
+
+_PACKED_DOC = """
+
+    Without a compress instruction (any CPU): the passing lanes come from a table of the 256
+    masks' packed lanes, and one 8-lane store writes ``out[w:w + 8]``, so ``out`` (uint32,
+    contiguous) needs room for 8 entries from ``w``; the entries past the passing ones are
+    garbage (the next block's write covers them)."""
+
+neighbours8 = intrinsic(_neighbours8_compress)
+neighbours8.__doc__ = _TEST_DOC + """
+
+    One compress-store (``vpcompressd`` with AVX-512): ``out`` (uint32, contiguous) needs room
+    for ``valid`` entries from ``w``; nothing past the passing entries is written."""
+
+neighbours8_packed = intrinsic(_neighbours8_packed(True))
+neighbours8_packed.__doc__ = _TEST_DOC + _PACKED_DOC
+
+neighbours8_unshifted = intrinsic(_neighbours8_packed(False))
+neighbours8_unshifted.__doc__ = _TEST_DOC + _PACKED_DOC + """ The shifts are taken as zero
+    and not subtracted (``a - 0.0 == a`` exactly: the same results as with zero shifts)."""
 
 
 @intrinsic
