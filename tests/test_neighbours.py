@@ -296,6 +296,54 @@ def test_the_fill_writes_nothing_past_its_region(fill):
         assert np.array_equal(nbr[:filled], nbr_all[:filled])
 
 
+@pytest.mark.parametrize("d", [1, 2, 3])
+@pytest.mark.parametrize("periodic", [True, "mixed"])
+@pytest.mark.parametrize("ordered", [True, False])
+def test_wrap_flags_mark_the_slots_with_neighbours_across_the_boundary(d, periodic, ordered):
+    """``NeighbourLists.wrap``: 0 exactly for the slots whose cell is not adjacent to a periodic
+    boundary, and for those every neighbour's plain separation is its minimum image; kernel
+    sums through the gather driver, which skips the minimum image there, equal the sums with
+    the minimum image everywhere (all flags 1) to rounding, and differ when the boundary slots
+    are flagged 0. Positions in the cell order (the one-pass fill) and not (count and write)."""
+    from varsph.domain import nearest_image
+    from varsph.neighbours import _cell_xyz, _cells, spatial_order
+    from varsph.smoothing import list_sums
+
+    rng = np.random.default_rng(d)
+    n = {1: 400, 2: 2000, 3: 6000}[d]
+    box = np.array([1.0, 0.8, 1.2][:d])
+    per = [k % 2 == 0 for k in range(d)] if periodic == "mixed" else [True] * d
+    dom = Domain(d, box=box, periodic=per)
+    x = rng.random((n, d)) * box
+    R = rng.uniform(0.8, 1.0, n) * 2.5 * (box.prod() / n) ** (1 / d)
+    if ordered:
+        x = np.ascontiguousarray(x[spatial_order(dom, x, float(R.max()))])
+    lists = NeighbourLists.build(dom, x, R)
+    ncell, _, cell = _cells(dom, x, float(R.max()))
+    xyz = np.array([_cell_xyz(c, ncell) for c in cell])  # (each particle's cell indices)
+    edge = np.zeros(n, dtype=bool)
+    for k in range(d):
+        if per[k]:
+            edge |= (xyz[:, k] == 0) | (xyz[:, k] == ncell[k] - 1)
+    assert np.array_equal(lists.wrap.astype(bool), edge)
+    assert 0 < edge.sum() < n
+    for s in np.flatnonzero(~edge):
+        t = lists.nbr[lists.off[s]:lists.off[s + 1]]
+        for k in range(d):
+            raw = lists.pos[s, k] - lists.pos[t, k]
+            assert np.array_equal(nearest_image(raw, lists.length[k], lists.inv_length[k]), raw)
+    z = rng.uniform(0.5, 1.5, n)
+    got = list_sums(lists, R, z, None, 0, d)
+    flags = lists.wrap.copy()
+    lists.wrap[:] = 1
+    full = list_sums(lists, R, z, None, 0, d)
+    np.testing.assert_allclose(got, full, rtol=1e-13, atol=0)
+    lists.wrap[:] = 0  # (the boundary slots without the minimum image)
+    wrong = list_sums(lists, R, z, None, 0, d)
+    lists.wrap[:] = flags
+    assert np.abs(wrong[:, 0] - full[:, 0]).max() > 1e-3 * np.abs(full[:, 0]).max()
+
+
 def test_lists_from_a_given_cell_order_equal_a_fresh_binning():
     """``neighbour_lists(..., cells=cell_order(...))`` of the positions in that order equals
     the lists of a fresh binning; positions not in the cells' order, too few particles, or

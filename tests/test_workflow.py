@@ -218,9 +218,9 @@ def _broken_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
 
 def _broken_pass(kid, d, opt):
     @nb.njit(parallel=True)
-    def run(off, nbr, pos, length, inv_length, props, par, out, nt):
+    def run(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
         varsph.loops.gather_with(_broken_term, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), off, nbr, pos,
-                                 length, inv_length, props, par, kid, d, opt, out,
+                                 length, inv_length, wrap, props, par, kid, d, opt, out,
                                  np.empty(0, dtype=np.bool_), nt)
     return run
 

@@ -129,8 +129,8 @@ values, so non-finite results still reach the checks)."""
 
 
 @nb.njit(inline="always")
-def _gather_slots(term, zero, s0, s1, off, nbr, pos, length, inv_length, props, par, kid, d, opt,
-                  out, active):
+def _gather_slots(term, zero, s0, s1, off, nbr, pos, length, inv_length, wrap, props, par, kid,
+                  d, opt, out, active):
     """:func:`gather_with` for the slots ``s0 <= s < s1`` (one thread)."""
     nk = len(zero)
     Lx, Ly, Lz = length[0], length[1], length[2]
@@ -142,21 +142,30 @@ def _gather_slots(term, zero, s0, s1, off, nbr, pos, length, inv_length, props, 
         ys = pos[s, 1]
         zs = pos[s, 2]
         acc = zero
-        for k in range(np.uint64(off[s]), np.uint64(off[s + 1])):
-            t = nbr[k]
-            # minimum image without branches (length 0 on open axes)
-            dx = nearest_image(xs - pos[t, 0], Lx, ix)
-            dy = nearest_image(ys - pos[t, 1], Ly, iy)
-            dz = nearest_image(zs - pos[t, 2], Lz, iz)
-            acc = term(s, t, dx, dy, dz, dx * dx + dy * dy + dz * dz, props, par, kid, d, opt,
-                       acc)
+        if wrap[s]:
+            for k in range(np.uint64(off[s]), np.uint64(off[s + 1])):
+                t = nbr[k]
+                # minimum image without branches (length 0 on open axes)
+                dx = nearest_image(xs - pos[t, 0], Lx, ix)
+                dy = nearest_image(ys - pos[t, 1], Ly, iy)
+                dz = nearest_image(zs - pos[t, 2], Lz, iz)
+                acc = term(s, t, dx, dy, dz, dx * dx + dy * dy + dz * dz, props, par, kid, d,
+                           opt, acc)
+        else:  # (no neighbour across a periodic boundary: the plain separation, the same value)
+            for k in range(np.uint64(off[s]), np.uint64(off[s + 1])):
+                t = nbr[k]
+                dx = xs - pos[t, 0]
+                dy = ys - pos[t, 1]
+                dz = zs - pos[t, 2]
+                acc = term(s, t, dx, dy, dz, dx * dx + dy * dy + dz * dz, props, par, kid, d,
+                           opt, acc)
         for k in range(nk):
             out[s, k] = acc[k]
 
 
 @nb.njit(inline="always")
-def gather_with(term, zero, off, nbr, pos, length, inv_length, props, par, kid, d, opt, out,
-                active, nt):
+def gather_with(term, zero, off, nbr, pos, length, inv_length, wrap, props, par, kid, d, opt,
+                out, active, nt):
     """The gather loop over neighbour lists: ``out[s, k] = sum over t in nbr[off[s]:off[s+1]]
     of term(...)[k]`` for every slot ``s`` (with ``active`` non-empty: the slots where it is set;
     the other rows are left).
@@ -165,7 +174,10 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, props, par, kid, 
     neighbour ``t`` (minimum-image displacement ``r_s - r_t``, squared distance ``r2``) to the
     tuple ``acc`` (start value ``zero``, a tuple of floats) and returns it. ``pos`` is ``(N, 3)``
     (zero beyond the dimension), ``length`` the periodic lengths (0 on open axes) and
-    ``inv_length`` their inverses (0 on open axes). ``props`` is an ``(N, k)`` table (a
+    ``inv_length`` their inverses (0 on open axes), ``wrap`` (uint8 ``(N,)``) 0 for a slot
+    whose neighbours' plain separations are their minimum images (the minimum image, which
+    then changes nothing, is skipped) and 1 for the others
+    (:attr:`varsph.neighbours.NeighbourLists.wrap`). ``props`` is an ``(N, k)`` table (a
     particle's quantities together: one or two cache lines per neighbour), ``par`` a float array,
     ``kid`` and ``d`` the kernel id and the dimension, ``opt`` an integer option of the term
     (which of its parts are on); all three are compile-time constants of the caller, so that
@@ -182,7 +194,7 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, props, par, kid, 
     chunk = (n + nt - 1) // nt
     for th in nb.prange(nt):
         _gather_slots(term, zero, th * chunk, min(n, (th + 1) * chunk), off, nbr, pos, length,
-                      inv_length, props, par, kid, d, opt, out, active)
+                      inv_length, wrap, props, par, kid, d, opt, out, active)
 
 
 @intrinsic

@@ -345,6 +345,28 @@ def _segments(c, start, ncell, periodic, length, seg):
     return m
 
 
+@nb.njit(cache=True, parallel=True)
+def _wrap_flags(start, ncell, periodic, length, order):
+    """Per particle (``order[s]`` for slot ``s``): 1 where its cell is adjacent to a periodic
+    boundary (a row range of its search has an image shift), else 0. A particle with 0 has
+    only neighbours found without a shift, at ``|x_s - x_t| < max(R) <= L / 3`` along every
+    axis, whose plain separation is then its minimum image exactly."""
+    ncells = start.size - 1
+    wrap = np.empty(order.size, dtype=np.uint8)
+    for c in nb.prange(ncells):
+        if start[c + 1] == start[c]:
+            continue
+        seg = np.empty((27 * 3, 5))
+        m = _segments(c, start, ncell, periodic, length, seg)
+        w = 0
+        for g in range(m):
+            if seg[g, 2] != 0.0 or seg[g, 3] != 0.0 or seg[g, 4] != 0.0:
+                w = 1
+        for s in range(start[c], start[c + 1]):
+            wrap[order[s]] = w
+    return wrap
+
+
 @nb.njit(cache=True, inline="always")
 def _is_neighbour(x, y, z, sR2, t, s, x0, y0, z0, shx, shy, shz, Rs2):
     """The list search's test: slot ``t != s`` within ``max(R_s, R_t)`` of slot ``s`` at
@@ -723,10 +745,17 @@ def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
     ``cells`` (:func:`cell_order` of the particles at a cell size of at least ``max(R)``, the
     positions given in its order) saves binning them again.
     """
+    return _lists(domain, positions, radius, cells)[:2]
+
+
+def _lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
+           cells: CellOrder | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`neighbour_lists` and the particles' :func:`_wrap_flags` (uint8 ``(N,)``; all 1
+    where the pairs come from the explicit stencil of a small periodic box)."""
     pos, R, per3, length3 = _checked(domain, positions, radius)
     n, d = pos.shape
     if n == 0:
-        return np.zeros(1, dtype=np.int64), np.empty(0, dtype=np.uint32)
+        return np.zeros(1, dtype=np.int64), np.empty(0, dtype=np.uint32), np.empty(0, np.uint8)
     rmax = float(R.max())
     if cells is None:
         ncell3, _, cell = _cells(domain, pos, rmax)
@@ -743,8 +772,9 @@ def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
     sp, sR2 = _gather(pos, R, order)
     nt = n_threads()
     if np.all((per3 == 0) | (ncell3 >= 3)):
+        wrap = _wrap_flags(start, ncell3, per3, length3, order)
         if identity:
-            return _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt)
+            return _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt) + (wrap,)
         off = np.zeros(n + 1, dtype=np.int64)
         state = np.zeros((nt, 4), dtype=np.int64)
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, np.empty(0, np.uint32),
@@ -753,7 +783,7 @@ def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
         nbr = np.empty(off[-1], dtype=np.uint32)
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, _WRITE, 1, state,
                     _FILL_PORTABLE, nt)
-        return off, nbr
+        return off, nbr, wrap
     # small periodic boxes (fewer than 3 cells along an axis): explicit stencil, minimum image,
     # each pair once, then the lists
     nbrc, shift, mi = _stencil(ncell3, per3, length3, d)
@@ -764,7 +794,7 @@ def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
     pi = np.empty(offp[-1], dtype=np.int32)
     pj = np.empty(offp[-1], dtype=np.int32)
     _cell_pairs(sp, sR2, start, nbrc, shift, mi, length3, order, offp, pi, pj, True)
-    return _csr(pi, pj, n)
+    return _csr(pi, pj, n) + (np.ones(n, dtype=np.uint8),)
 
 
 @nb.njit(cache=True)
@@ -959,6 +989,10 @@ class NeighbourLists:
     """``(3,)`` periodic lengths, 0 on open axes."""
     inv_length: np.ndarray
     """``(3,)`` their inverses, 0 on open axes."""
+    wrap: np.ndarray
+    """``(N,)`` uint8: 1 where a slot's list may hold a neighbour across a periodic boundary,
+    so that the passes take the minimum image; 0 where every neighbour's plain separation is
+    its minimum image (the slot's cell is not adjacent to a periodic boundary)."""
 
     @classmethod
     def build(cls, domain: Domain, positions: np.ndarray, radius: np.ndarray,
@@ -967,7 +1001,7 @@ class NeighbourLists:
         ``cells`` as for :func:`neighbour_lists`)."""
         pos = np.ascontiguousarray(positions, dtype=np.float64)
         n, d = pos.shape
-        off, nbr = neighbour_lists(domain, pos, radius, cells)
+        off, nbr, wrap = _lists(domain, pos, radius, cells)
         pos3 = np.zeros((n, 3))
         pos3[:, :d] = pos
         length = np.zeros(3)
@@ -975,7 +1009,7 @@ class NeighbourLists:
         for k in np.flatnonzero(domain.periodic):
             length[k] = domain.length[k]
             inv[k] = 1.0 / domain.length[k]
-        return cls(off=off, nbr=nbr, pos=pos3, length=length, inv_length=inv)
+        return cls(off=off, nbr=nbr, pos=pos3, length=length, inv_length=inv, wrap=wrap)
 
     def compact(self, domain: Domain, radius: np.ndarray) -> None:
         """Keep the neighbours within ``max(R_s, R_t)``."""

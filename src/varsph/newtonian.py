@@ -161,9 +161,10 @@ def _force_pass(kid: int, d: int, opt: int = _DISSIPATIVE):
     the dissipation terms and flags ``opt`` (each combination compiles once: they are
     constants)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
-    def run(off, nbr, pos, length, inv_length, props, par, out, nt):
+    def run(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
         gather_with(force_gather_term, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), off, nbr, pos, length,
-                    inv_length, props, par, kid, d, opt, out, np.empty(0, dtype=np.bool_), nt)
+                    inv_length, wrap, props, par, kid, d, opt, out, np.empty(0, dtype=np.bool_),
+                    nt)
     return run
 
 
@@ -185,9 +186,9 @@ def signal_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
 def _signal_pass(kid: int, d: int):
     """The compiled :func:`signal_gather_term` pass."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
-    def run(off, nbr, pos, length, inv_length, props, par, out, nt):
-        gather_with(signal_gather_term, (np.int64(0),), off, nbr, pos, length, inv_length, props,
-                    par, kid, d, 0, out, np.empty(0, dtype=np.bool_), nt)
+    def run(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
+        gather_with(signal_gather_term, (np.int64(0),), off, nbr, pos, length, inv_length, wrap,
+                    props, par, kid, d, 0, out, np.empty(0, dtype=np.bool_), nt)
     return run
 
 
@@ -362,7 +363,8 @@ class NewtonianFormulation:
         par = np.array([0.0 if diss is None else diss.alpha_u])
         out_s = np.empty((n, 6))  # (every row is written)
         _force_pass(self.kernel.id, d, opt)(lists.off, lists.nbr, lists.pos, lists.length,
-                                            lists.inv_length, props, par, out_s, n_threads())
+                                            lists.inv_length, lists.wrap, props, par, out_s,
+                                            n_threads())
         del props  # (peak memory: the rates below are built without the table)
         out = scatter_rows(out_s, o)
         del out_s
@@ -400,7 +402,7 @@ class NewtonianFormulation:
         put_table(props, [(0, rates.sound_speed), (1, rates.smoothing_length), (2, velocities)], o)
         out_s = np.zeros((n, 1))
         _signal_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
-                                        lists.inv_length, props, np.zeros(1),
+                                        lists.inv_length, lists.wrap, props, np.zeros(1),
                                         out_s.view(np.int64), n_threads())  # (written as bits)
         out = scatter_rows(out_s, o)
         return np.maximum(out[:, 0], 2.0 * rates.sound_speed)

@@ -152,8 +152,8 @@ def _z_pass(kid: int, d: int, opt: int = 0):
     the compiled code, so that the kernel's branches fold and the loop vectorises; ``opt =
     _NO_DERIVATIVES``: no derivative sum)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
-    def run(off, nbr, pos, length, inv_length, props, out, active, nt):
-        gather_with(_z_term, (0.0, 0.0), off, nbr, pos, length, inv_length, props,
+    def run(off, nbr, pos, length, inv_length, wrap, props, out, active, nt):
+        gather_with(_z_term, (0.0, 0.0), off, nbr, pos, length, inv_length, wrap, props,
                     props[0, :1], kid, d, opt, out, active, nt)
     return run
 
@@ -163,9 +163,9 @@ def _zx_pass(kid: int, d: int, opt: int = 0):
     """The compiled :func:`_zx_term` pass (see :func:`_z_pass`; ``opt = _NO_DERIVATIVES``: no
     derivative sums)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
-    def run(off, nbr, pos, length, inv_length, props, out, active, nt):
-        gather_with(_zx_term, (0.0, 0.0, 0.0, 0.0), off, nbr, pos, length, inv_length, props,
-                    props[0, :1], kid, d, opt, out, active, nt)
+    def run(off, nbr, pos, length, inv_length, wrap, props, out, active, nt):
+        gather_with(_zx_term, (0.0, 0.0, 0.0, 0.0), off, nbr, pos, length, inv_length, wrap,
+                    props, props[0, :1], kid, d, opt, out, active, nt)
     return run
 
 
@@ -222,8 +222,8 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     opt = 0 if derivatives or x is None else _NO_DERIVATIVES
     run = (_z_pass(int(kernel_id), int(d), opt) if x is None or same
            else _zx_pass(int(kernel_id), int(d), opt))
-    run(lists.off, lists.nbr, lists.pos, lists.length, lists.inv_length, props, out, act,
-        n_threads())
+    run(lists.off, lists.nbr, lists.pos, lists.length, lists.inv_length, lists.wrap, props, out,
+        act, n_threads())
     W0, _, dW0 = kernel_all(0.0, 1.0, int(kernel_id), int(d))  # the self term at H = 1
     _finish_sums(out, props, act, float(NORM[kernel_id, d - 1]), W0, dW0, int(d), nw, same)
     return out
