@@ -228,10 +228,10 @@ def test_neighbour_lists_over_many_row_blocks(periodic):
 def test_compress_store_lists_equal_the_portable_ones(monkeypatch):
     """The vector fills (:func:`varsph.simd.neighbours8`, compress-store, and
     :func:`varsph.simd.neighbours8_packed`/``neighbours8_unshifted``, packed lanes), the vector
-    compaction (:func:`varsph.simd.compress8`) and the portable loops give the same lists in
-    the same order, bit for bit (on a CPU without compress-store too: LLVM emulates it): on a
-    lattice with pairs at exactly r = R (across the periodic boundary too) and on random
-    points with unequal radii, in 1-D to 3-D."""
+    compactions (:func:`varsph.simd.compress8` and ``compress8_packed``) and the portable
+    loops give the same lists in the same order, bit for bit (on a CPU without compress-store
+    too: LLVM emulates it): on a lattice with pairs at exactly r = R (across the periodic
+    boundary too) and on random points with unequal radii, in 1-D to 3-D."""
     from varsph import neighbours
     from varsph.neighbours import spatial_order
     rng = np.random.default_rng(11)
@@ -247,9 +247,9 @@ def test_compress_store_lists_equal_the_portable_ones(monkeypatch):
         dom = Domain(d, box=[1.0] * d, periodic=True)
         x = np.ascontiguousarray(x[spatial_order(dom, x, float(R.max()))])
         got = {}
-        for fill, vector in (("compress", True), ("packed", True), ("portable", False)):
+        for fill in ("compress", "packed", "portable"):
             monkeypatch.setattr(neighbours, "_FILL", _FILLS[fill])
-            monkeypatch.setattr(neighbours, "_COMPRESS", vector)
+            monkeypatch.setattr(neighbours, "_KEEP", _FILLS[fill])
             lists = NeighbourLists.build(dom, x, R)
             full = (lists.off.copy(), lists.nbr.copy())
             lists.compact(dom, 0.8 * R)  # (the compaction's blocks of 8 and its scalar rest)

@@ -7,7 +7,13 @@ import numba as nb
 import numpy as np
 import pytest
 
-from varsph.simd import compress8, neighbours8, neighbours8_packed, neighbours8_unshifted
+from varsph.simd import (
+    compress8,
+    compress8_packed,
+    neighbours8,
+    neighbours8_packed,
+    neighbours8_unshifted,
+)
 
 
 @nb.njit
@@ -32,6 +38,35 @@ def test_compress8_keeps_the_flagged_entries_in_order(n):
     assert np.array_equal(out[:want.size], want)
     inplace = values.copy()
     assert _compress_all(inplace, flags, n, inplace) == want.size
+    assert np.array_equal(inplace[:want.size], want)
+
+
+@nb.njit
+def _compress_blocks(values, flags, n, out):
+    w = 0
+    b = 0
+    while b + 8 <= n:
+        w += compress8_packed(values, b, flags, b, out, w)
+        b += 8
+    return w
+
+
+@pytest.mark.parametrize("n", [0, 8, 16, 1000])
+def test_compress8_packed_keeps_the_flagged_entries_in_order(n):
+    """Whole blocks through the packed-lanes permute: the flagged entries in order, into
+    another array and in place, with 8 entries written per block (nothing past the last
+    block's 8)."""
+    rng = np.random.default_rng(n + 1)
+    values = rng.integers(0, 2**32, n, dtype=np.uint32)
+    flags = rng.integers(0, 3, n).astype(np.uint8)
+    want = values[flags != 0]
+    out = np.full(n + 8, 7, dtype=np.uint32)
+    got = _compress_blocks(values, flags, n, out)
+    assert got == want.size
+    assert np.array_equal(out[:got], want)
+    assert np.all(out[got + 8:] == 7)  # (the last block's store ends at most 8 past)
+    inplace = values.copy()
+    assert _compress_blocks(inplace, flags, n, inplace) == want.size
     assert np.array_equal(inplace[:want.size], want)
 
 

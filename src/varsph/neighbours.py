@@ -19,7 +19,15 @@ import numpy as np
 from .domain import Domain, nearest_image
 from .errors import StateError
 from .loops import move_down
-from .simd import COMPRESS_STORE, compress8, neighbours8, neighbours8_packed, neighbours8_unshifted
+from .simd import (
+    COMPRESS_STORE,
+    PERMUTE8,
+    compress8,
+    compress8_packed,
+    neighbours8,
+    neighbours8_packed,
+    neighbours8_unshifted,
+)
 from .threads import n_threads
 
 _CELL_MARGIN = 1e-7
@@ -564,9 +572,11 @@ _FILL = _FILL_COMPRESS if COMPRESS_STORE else _FILL_PACKED
 """The list fill: a compress-store where the target has one, else the packed-lanes table
 (faster than the portable loops on every CPU measured: docs/engine.md)."""
 
-_COMPRESS = COMPRESS_STORE
-"""Compact the lists with :func:`varsph.simd.compress8` (the target has a compress-store);
-else the portable loops (the same lists)."""
+_KEEP = (_FILL_COMPRESS if COMPRESS_STORE else _FILL_PACKED if PERMUTE8 else _FILL_PORTABLE)
+"""How :func:`_csr_keep` compacts the lists (the same lists each way): blocks of 8 through
+:func:`varsph.simd.compress8` (a compress-store), whole blocks of 8 through
+:func:`varsph.simd.compress8_packed` (a variable permute, AVX2) and the rest one by one, or
+all one by one (the portable loop)."""
 
 _REGION_MARGIN = 1.05
 """Size of a thread's region of the lists (:func:`_append_lists`) over the neighbours
@@ -903,13 +913,15 @@ def pairs_from_csr(off: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 @nb.njit(cache=True, parallel=True, fastmath={"nsz"})
-def _csr_keep(off, nbr, pos, length, inv_length, R, kept, ends, vec, nt):
+def _csr_keep(off, nbr, pos, length, inv_length, R, kept, ends, keep, nt):
     """Compact the lists of each thread's contiguous slot range to the front of that range, in
     place (a list's entries only move down); ``kept[s]`` is slot ``s``'s new length and
     ``ends[th]`` where thread ``th``'s kept entries end. The tests of a list go to a buffer (a
-    loop that vectorises), then the list is compacted: with ``vec``
-    (:data:`varsph.simd.COMPRESS_STORE`) in blocks of 8 (:func:`varsph.simd.compress8`),
-    else without branches, one entry at a time."""
+    loop that vectorises), then the list is compacted (``keep``, see :data:`_KEEP`): in blocks
+    of 8 (``_FILL_COMPRESS``: :func:`varsph.simd.compress8`), in whole blocks of 8 and the
+    rest one by one (``_FILL_PACKED``: :func:`varsph.simd.compress8_packed`, whose 8-entry
+    store stays inside the block's list: ``w <= k``), or without branches, one entry at a
+    time."""
     n = off.size - 1
     total = nbr.size
     most = 0
@@ -936,9 +948,13 @@ def _csr_keep(off, nbr, pos, length, inv_length, R, kept, ends, vec, nt):
                 buf[j] = dx * dx + dy * dy + dz * dz < Rm * Rm
             w0 = w
             j0 = np.uint64(0)
-            if vec:  # (whole blocks inside nbr; the rest below)
+            if keep == _FILL_COMPRESS:  # (whole blocks inside nbr; the rest below)
                 while j0 < m and k0 + j0 + np.uint64(8) <= total:
                     w += compress8(nbr, k0 + j0, buf, j0, m - j0, nbr, w)
+                    j0 += np.uint64(8)
+            elif keep == _FILL_PACKED:  # (whole blocks of the list; the rest below)
+                while j0 + np.uint64(8) <= m:
+                    w += compress8_packed(nbr, k0 + j0, buf, j0, nbr, w)
                     j0 += np.uint64(8)
             for j in range(j0, m):
                 nbr[w] = nbr[k0 + j]  # written always, kept if inside (w <= k0 + j: in place)
@@ -967,7 +983,7 @@ def compact_csr(off: np.ndarray, nbr: np.ndarray, pos: np.ndarray, length: np.nd
     kept = np.empty(off.size - 1, dtype=np.int64)
     ends = np.zeros(nt, dtype=np.int64)
     _csr_keep(off, nbr, pos, length, inv_length, np.ascontiguousarray(radius, dtype=np.float64),
-              kept, ends, _COMPRESS, nt)
+              kept, ends, _KEEP, nt)
     new_off = np.zeros(off.size, dtype=np.int64)
     np.cumsum(kept, out=new_off[1:])
     _csr_join(off, nbr, ends, new_off, nt)

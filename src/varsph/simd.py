@@ -19,22 +19,24 @@ from numba.extending import intrinsic
 _LANES = 8
 
 
-def _target_has_compress_store() -> bool:
-    """Whether numba compiles for a CPU with AVX-512 F and VL (the features it compiles for:
-    ``NUMBA_CPU_FEATURES`` when set, else the host's as numba reports them, which honours
-    ``NUMBA_ENABLE_AVX=0``)."""
+def _target_features() -> set[str]:
+    """The CPU features numba compiles for: ``NUMBA_CPU_FEATURES`` when set, else the host's
+    as numba reports them (which honours ``NUMBA_ENABLE_AVX=0``)."""
     from numba.core import config
     from numba.core.codegen import get_host_cpu_features
 
     features = config.CPU_FEATURES
     if features is None:
         features = get_host_cpu_features()
-    flags = set(features.split(","))
-    return {"+avx512f", "+avx512vl"} <= flags
+    return set(features.split(","))
 
 
-COMPRESS_STORE: bool = _target_has_compress_store()
+COMPRESS_STORE: bool = {"+avx512f", "+avx512vl"} <= _target_features()
 """The compiled code's target has a compress-store instruction (AVX-512 F and VL)."""
+
+PERMUTE8: bool = "+avx2" in _target_features()
+"""The compiled code's target has a variable permute of 8 lanes of 32 bits (AVX2
+``vpermd``), which :func:`compress8_packed` then uses."""
 
 
 def _contiguous(a, dtype) -> bool:
@@ -278,5 +280,63 @@ def compress8(typingctx, values, k, flags, j, valid, out, w):
         keep = builder.and_(builder.icmp_unsigned("!=", load8(2, aflags, j_, v8b),
                                                   ir.Constant(v8b, None)), live)
         return _store_kept(context, builder, signature.args[5], aout, w_, vals, keep)
+
+    return sig, codegen
+
+
+@intrinsic
+def compress8_packed(typingctx, values, k, flags, j, out, w):
+    """Write the entries ``values[k + i]`` with ``flags[j + i] != 0``, ``i < 8``, to
+    ``out[w:]`` in order and return their number, without a compress instruction: the block's
+    flags make an 8-bit mask, whose row of the packed-lanes table permutes the 8 values (one
+    ``vpermd`` where :data:`PERMUTE8`, else lane by lane), and one 8-lane store writes ``out[w:w + 8]`` (the
+    entries past the number are garbage). A whole block: ``values``, ``flags`` and ``out``
+    (uint32, uint8, uint32, contiguous) readable up to ``k + 7`` and ``j + 7``, ``out``
+    writable up to ``w + 7``; ``out`` may be ``values`` with ``w <= k`` (the block is read
+    before it is written)."""
+    if not (_contiguous(values, types.uint32) and _contiguous(out, types.uint32)
+            and _contiguous(flags, types.uint8)):
+        return None
+    sig = types.int64(values, types.int64, flags, types.int64, out, types.int64)
+
+    def codegen(context, builder, signature, args):
+        avals, k_, aflags, j_, aout, w_ = args
+        i8 = ir.IntType(8)
+        i32 = ir.IntType(32)
+        i64 = ir.IntType(64)
+        v8i = ir.VectorType(i32, _LANES)
+        v8b = ir.VectorType(i8, _LANES)
+
+        def load8(n, a, at, vt):
+            data = context.make_array(signature.args[n])(context, builder, a).data
+            ld = builder.load(builder.bitcast(builder.gep(data, [at]), vt.as_pointer()))
+            ld.align = 1
+            return ld
+
+        vals = load8(0, avals, k_, v8i)
+        keep = builder.icmp_unsigned("!=", load8(2, aflags, j_, v8b), ir.Constant(v8b, None))
+        m = builder.zext(builder.bitcast(keep, i8), i64)
+        table = context.insert_unique_const(builder.module, "varsph.simd.packed_lanes",
+                                            _packed_lanes())
+        table.align = 32
+        lanes = builder.load(builder.gep(table, [ir.Constant(i64, 0), m]))
+        lanes.align = 32
+        if PERMUTE8:
+            permd = cgutils.get_or_insert_function(
+                builder.module, ir.FunctionType(v8i, [v8i, v8i]), "llvm.x86.avx2.permd")
+            packed = builder.call(permd, [vals, lanes])
+        else:  # (any target: lane by lane, through memory)
+            packed = ir.Constant(v8i, ir.Undefined)
+            for i in range(_LANES):
+                lane = builder.extract_element(lanes, ir.Constant(i32, i))
+                packed = builder.insert_element(packed, builder.extract_element(vals, lane),
+                                                ir.Constant(i32, i))
+        dst = builder.gep(context.make_array(signature.args[4])(context, builder, aout).data,
+                          [w_])
+        st = builder.store(packed, builder.bitcast(dst, v8i.as_pointer()))
+        st.align = 4
+        popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
+                                                  "llvm.ctpop.i8")
+        return builder.zext(builder.call(popcount, [builder.trunc(m, i8)]), i64)
 
     return sig, codegen
