@@ -354,24 +354,27 @@ def _segments(c, start, ncell, periodic, length, seg):
 
 
 @nb.njit(cache=True, parallel=True)
-def _wrap_flags(start, ncell, periodic, length, order):
+def _wrap_flags(start, ncell, periodic, length, order, nt):
     """Per particle (``order[s]`` for slot ``s``): 1 where its cell is adjacent to a periodic
     boundary (a row range of its search has an image shift), else 0. A particle with 0 has
     only neighbours found without a shift, at ``|x_s - x_t| < max(R) <= L / 3`` along every
-    axis, whose plain separation is then its minimum image exactly."""
+    axis, whose plain separation is then its minimum image exactly. Threads take contiguous
+    ranges of cells."""
     ncells = start.size - 1
     wrap = np.empty(order.size, dtype=np.uint8)
-    for c in nb.prange(ncells):
-        if start[c + 1] == start[c]:
-            continue
+    chunk = (ncells + nt - 1) // nt
+    for th in nb.prange(nt):
         seg = np.empty((27 * 3, 5))
-        m = _segments(c, start, ncell, periodic, length, seg)
-        w = 0
-        for g in range(m):
-            if seg[g, 2] != 0.0 or seg[g, 3] != 0.0 or seg[g, 4] != 0.0:
-                w = 1
-        for s in range(start[c], start[c + 1]):
-            wrap[order[s]] = w
+        for c in range(th * chunk, min(ncells, (th + 1) * chunk)):
+            if start[c + 1] == start[c]:
+                continue
+            m = _segments(c, start, ncell, periodic, length, seg)
+            w = 0
+            for g in range(m):
+                if seg[g, 2] != 0.0 or seg[g, 3] != 0.0 or seg[g, 4] != 0.0:
+                    w = 1
+            for s in range(start[c], start[c + 1]):
+                wrap[order[s]] = w
     return wrap
 
 
@@ -782,7 +785,7 @@ def _lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
     sp, sR2 = _gather(pos, R, order)
     nt = n_threads()
     if np.all((per3 == 0) | (ncell3 >= 3)):
-        wrap = _wrap_flags(start, ncell3, per3, length3, order)
+        wrap = _wrap_flags(start, ncell3, per3, length3, order, nt)
         if identity:
             return _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt) + (wrap,)
         off = np.zeros(n + 1, dtype=np.int64)
