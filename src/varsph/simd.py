@@ -60,45 +60,51 @@ def _store_kept(context, builder, out_type, out, w, values, mask):
     return builder.zext(builder.call(popcount, [builder.bitcast(mask, i8)]), ir.IntType(64))
 
 
-def _packed_lanes() -> ir.Constant:
-    """The ``[256 x <8 x i32>]`` table whose row ``m`` lists the set bits of ``m`` (lane
-    numbers, ascending), then zeros: the left-packed lanes of a block with the mask ``m``."""
+def _splat(builder, value, n: int):
+    """IR: a vector of ``n`` lanes, each ``value``."""
     i32 = ir.IntType(32)
-    rows = []
-    for m in range(1 << _LANES):
-        lanes = [k for k in range(_LANES) if m >> k & 1]
-        lanes += [0] * (_LANES - len(lanes))
-        rows.append(ir.Constant(ir.VectorType(i32, _LANES), lanes))
-    return ir.Constant(ir.ArrayType(ir.VectorType(i32, _LANES), 1 << _LANES), rows)
+    undef = ir.Constant(ir.VectorType(value.type, n), ir.Undefined)
+    v = builder.insert_element(undef, value, ir.Constant(i32, 0))
+    return builder.shuffle_vector(v, undef, ir.Constant(ir.VectorType(i32, n), [0] * n))
+
+
+def _load_lanes(context, builder, array_type, array, at, vt, align: int):
+    """IR: the vector ``vt`` loaded from ``array[at:]`` (a contiguous 1-D array)."""
+    data = context.make_array(array_type)(context, builder, array).data
+    ld = builder.load(builder.bitcast(builder.gep(data, [at]), vt.as_pointer()))
+    ld.align = align
+    return ld
+
+
+def _block_test_signature(x, y, z, r2, out):
+    """The signature of the block tests (:func:`neighbours8` and the packed ones), or None
+    where the arrays are not what their vector loads and stores assume."""
+    if not (all(_contiguous(a, types.float64) for a in (x, y, z, r2))
+            and _contiguous(out, types.uint32)):
+        return None
+    f64 = types.float64
+    return types.int64(x, y, z, r2, types.int64, types.int64, f64, f64, f64, f64, f64, f64, f64,
+                       types.int64, out, types.int64)
 
 
 def _neighbours8_compress(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s,
                           out, w):
     """The intrinsic :func:`neighbours8`: the test in 8 lanes, one compress-store."""
-    arr = (x, y, z, r2)
-    if not all(_contiguous(a, types.float64) for a in arr) or not _contiguous(out, types.uint32):
+    sig = _block_test_signature(x, y, z, r2, out)
+    if sig is None:
         return None
-    sig = types.int64(x, y, z, r2, types.int64, types.int64, types.float64, types.float64,
-                      types.float64, types.float64, types.float64, types.float64, types.float64,
-                      types.int64, out, types.int64)
 
     def codegen(context, builder, signature, args):
         ax, ay, az, ar, lo_, nv, x0_, y0_, z0_, sx, sy, sz, R2, s_, aout, w_ = args
-        f64 = ir.DoubleType()
         i32 = ir.IntType(32)
-        v8d = ir.VectorType(f64, _LANES)
+        v8d = ir.VectorType(ir.DoubleType(), _LANES)
         v8i = ir.VectorType(i32, _LANES)
 
         def splat(value, vt):
-            undef = ir.Constant(vt, ir.Undefined)
-            v = builder.insert_element(undef, value, ir.Constant(i32, 0))
-            return builder.shuffle_vector(v, undef, ir.Constant(v8i, [0] * _LANES))
+            return _splat(builder, value, _LANES)
 
         def load8(k, a):
-            data = context.make_array(signature.args[k])(context, builder, a).data
-            ld = builder.load(builder.bitcast(builder.gep(data, [lo_]), v8d.as_pointer()))
-            ld.align = 8
-            return ld
+            return _load_lanes(context, builder, signature.args[k], a, lo_, v8d, 8)
 
         def sep(c0, k, a, sh):  # (c0 - c[t]) - shift
             return builder.fsub(builder.fsub(splat(c0, v8d), load8(k, a)), splat(sh, v8d))
@@ -134,6 +140,28 @@ def _packed_lanes() -> ir.Constant:
     return ir.Constant(ir.ArrayType(ir.VectorType(i32, _LANES), 1 << _LANES), rows)
 
 
+def _packed_row(context, builder, mask):
+    """IR: the row of :func:`_packed_lanes` for the 8-bit ``mask`` (an i64)."""
+    table = context.insert_unique_const(builder.module, "varsph.simd.packed_lanes",
+                                        _packed_lanes())
+    table.align = 32
+    row = builder.load(builder.gep(table, [ir.Constant(ir.IntType(64), 0), mask]))
+    row.align = 32
+    return row
+
+
+def _store8(context, builder, out_type, out, w, values, mask):
+    """IR: write the 8 lanes of ``values`` (``<8 x i32>``) to ``out[w:w + 8]`` and return the
+    number of bits of the 8-bit ``mask`` (an i64): the entries kept, packed first."""
+    i8 = ir.IntType(8)
+    dst = builder.gep(context.make_array(out_type)(context, builder, out).data, [w])
+    st = builder.store(values, builder.bitcast(dst, values.type.as_pointer()))
+    st.align = 4
+    popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
+                                              "llvm.ctpop.i8")
+    return builder.zext(builder.call(popcount, [builder.trunc(mask, i8)]), ir.IntType(64))
+
+
 def _neighbours8_packed(shifted: bool):
     """The intrinsic :func:`neighbours8_packed` (``shifted``) or
     :func:`neighbours8_unshifted`: the test in two halves of 4 lanes (each one vector compare
@@ -141,19 +169,14 @@ def _neighbours8_packed(shifted: bool):
     slots from a table of packed lanes, one 8-lane store."""
 
     def typer(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out, w):
-        arr = (x, y, z, r2)
-        if not all(_contiguous(a, types.float64) for a in arr) or not _contiguous(out,
-                                                                                  types.uint32):
+        sig = _block_test_signature(x, y, z, r2, out)
+        if sig is None:
             return None
-        sig = types.int64(x, y, z, r2, types.int64, types.int64, types.float64, types.float64,
-                          types.float64, types.float64, types.float64, types.float64,
-                          types.float64, types.int64, out, types.int64)
 
         def codegen(context, builder, signature, args):
             ax, ay, az, ar, lo_, nv, x0_, y0_, z0_, sx, sy, sz, R2, s_, aout, w_ = args
             f64 = ir.DoubleType()
             i4 = ir.IntType(4)
-            i8 = ir.IntType(8)
             i32 = ir.IntType(32)
             i64 = ir.IntType(64)
             half = _LANES // 2
@@ -161,16 +184,10 @@ def _neighbours8_packed(shifted: bool):
             v8i = ir.VectorType(i32, _LANES)
 
             def splat(value, vt, n):
-                undef = ir.Constant(vt, ir.Undefined)
-                v = builder.insert_element(undef, value, ir.Constant(i32, 0))
-                return builder.shuffle_vector(v, undef, ir.Constant(ir.VectorType(i32, n),
-                                                                    [0] * n))
+                return _splat(builder, value, n)
 
             def load4(k, a, at):
-                data = context.make_array(signature.args[k])(context, builder, a).data
-                ld = builder.load(builder.bitcast(builder.gep(data, [at]), v4d.as_pointer()))
-                ld.align = 8
-                return ld
+                return _load_lanes(context, builder, signature.args[k], a, at, v4d, 8)
 
             rs = splat(R2, v4d, half)
             bits = ir.Constant(i32, 0)
@@ -200,19 +217,9 @@ def _neighbours8_packed(shifted: bool):
             own = builder.select(builder.icmp_unsigned("<", k, full),
                                  builder.shl(ir.Constant(i64, 1), k), ir.Constant(i64, 0))
             keep = builder.and_(builder.and_(builder.zext(bits, i64), live), builder.not_(own))
-            table = context.insert_unique_const(builder.module, "varsph.simd.packed_lanes",
-                                                _packed_lanes())
-            table.align = 32
-            lanes = builder.load(builder.gep(table, [ir.Constant(i64, 0), keep]))
-            lanes.align = 32
-            dst = builder.gep(context.make_array(signature.args[14])(context, builder, aout).data,
-                              [w_])
+            lanes = _packed_row(context, builder, keep)
             slots = builder.add(splat(builder.trunc(lo_, i32), v8i, _LANES), lanes)
-            st = builder.store(slots, builder.bitcast(dst, v8i.as_pointer()))
-            st.align = 4
-            popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
-                                                      "llvm.ctpop.i8")
-            return builder.zext(builder.call(popcount, [builder.trunc(keep, i8)]), i64)
+            return _store8(context, builder, signature.args[14], aout, w_, slots, keep)
 
         return sig, codegen
 
@@ -265,16 +272,10 @@ def compress8(typingctx, values, k, flags, j, valid, out, w):
         v8i = ir.VectorType(i32, _LANES)
         v8b = ir.VectorType(i8, _LANES)
         lane = ir.Constant(v8i, list(range(_LANES)))
-        undef = ir.Constant(v8i, ir.Undefined)
-        nv32 = builder.insert_element(undef, builder.trunc(nv, i32), ir.Constant(i32, 0))
-        live = builder.icmp_signed("<", lane, builder.shuffle_vector(
-            nv32, undef, ir.Constant(v8i, [0] * _LANES)))
+        live = builder.icmp_signed("<", lane, _splat(builder, builder.trunc(nv, i32), _LANES))
 
         def load8(k, a, at, vt):
-            data = context.make_array(signature.args[k])(context, builder, a).data
-            ld = builder.load(builder.bitcast(builder.gep(data, [at]), vt.as_pointer()))
-            ld.align = 1
-            return ld
+            return _load_lanes(context, builder, signature.args[k], a, at, vt, 1)
 
         vals = load8(0, avals, k_, v8i)
         keep = builder.and_(builder.icmp_unsigned("!=", load8(2, aflags, j_, v8b),
@@ -289,11 +290,11 @@ def compress8_packed(typingctx, values, k, flags, j, out, w):
     """Write the entries ``values[k + i]`` with ``flags[j + i] != 0``, ``i < 8``, to
     ``out[w:]`` in order and return their number, without a compress instruction: the block's
     flags make an 8-bit mask, whose row of the packed-lanes table permutes the 8 values (one
-    ``vpermd`` where :data:`PERMUTE8`, else lane by lane), and one 8-lane store writes ``out[w:w + 8]`` (the
-    entries past the number are garbage). A whole block: ``values``, ``flags`` and ``out``
-    (uint32, uint8, uint32, contiguous) readable up to ``k + 7`` and ``j + 7``, ``out``
-    writable up to ``w + 7``; ``out`` may be ``values`` with ``w <= k`` (the block is read
-    before it is written)."""
+    ``vpermd`` where :data:`PERMUTE8`, else lane by lane), and one 8-lane store writes
+    ``out[w:w + 8]`` (the entries past the number are garbage). A whole block: ``values``,
+    ``flags`` and ``out`` (uint32, uint8, uint32, contiguous) readable up to ``k + 7`` and
+    ``j + 7``, ``out`` writable up to ``w + 7``; ``out`` may be ``values`` with ``w <= k``
+    (the block is read before it is written)."""
     if not (_contiguous(values, types.uint32) and _contiguous(out, types.uint32)
             and _contiguous(flags, types.uint8)):
         return None
@@ -308,19 +309,12 @@ def compress8_packed(typingctx, values, k, flags, j, out, w):
         v8b = ir.VectorType(i8, _LANES)
 
         def load8(n, a, at, vt):
-            data = context.make_array(signature.args[n])(context, builder, a).data
-            ld = builder.load(builder.bitcast(builder.gep(data, [at]), vt.as_pointer()))
-            ld.align = 1
-            return ld
+            return _load_lanes(context, builder, signature.args[n], a, at, vt, 1)
 
         vals = load8(0, avals, k_, v8i)
         keep = builder.icmp_unsigned("!=", load8(2, aflags, j_, v8b), ir.Constant(v8b, None))
         m = builder.zext(builder.bitcast(keep, i8), i64)
-        table = context.insert_unique_const(builder.module, "varsph.simd.packed_lanes",
-                                            _packed_lanes())
-        table.align = 32
-        lanes = builder.load(builder.gep(table, [ir.Constant(i64, 0), m]))
-        lanes.align = 32
+        lanes = _packed_row(context, builder, m)
         if PERMUTE8:
             permd = cgutils.get_or_insert_function(
                 builder.module, ir.FunctionType(v8i, [v8i, v8i]), "llvm.x86.avx2.permd")
@@ -331,12 +325,6 @@ def compress8_packed(typingctx, values, k, flags, j, out, w):
                 lane = builder.extract_element(lanes, ir.Constant(i32, i))
                 packed = builder.insert_element(packed, builder.extract_element(vals, lane),
                                                 ir.Constant(i32, i))
-        dst = builder.gep(context.make_array(signature.args[4])(context, builder, aout).data,
-                          [w_])
-        st = builder.store(packed, builder.bitcast(dst, v8i.as_pointer()))
-        st.align = 4
-        popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
-                                                  "llvm.ctpop.i8")
-        return builder.zext(builder.call(popcount, [builder.trunc(m, i8)]), i64)
+        return _store8(context, builder, signature.args[4], aout, w_, packed, m)
 
     return sig, codegen
