@@ -129,36 +129,39 @@ values, so non-finite results still reach the checks)."""
 
 
 @nb.njit(inline="always")
+def _list_sum(term, acc, s, off, nbr, pos, length, inv_length, image, props, par, kid, d, opt):
+    """``acc`` plus ``term`` over slot ``s``'s list; ``image`` (a constant of the caller, so
+    that the branch folds away) takes the minimum image, without it the plain separation."""
+    xs = pos[s, 0]
+    ys = pos[s, 1]
+    zs = pos[s, 2]
+    for k in range(np.uint64(off[s]), np.uint64(off[s + 1])):
+        t = nbr[k]
+        dx = xs - pos[t, 0]
+        dy = ys - pos[t, 1]
+        dz = zs - pos[t, 2]
+        if image:  # (without branches; length 0 on open axes)
+            dx = nearest_image(dx, length[0], inv_length[0])
+            dy = nearest_image(dy, length[1], inv_length[1])
+            dz = nearest_image(dz, length[2], inv_length[2])
+        acc = term(s, t, dx, dy, dz, dx * dx + dy * dy + dz * dz, props, par, kid, d, opt, acc)
+    return acc
+
+
+@nb.njit(inline="always")
 def _gather_slots(term, zero, s0, s1, off, nbr, pos, length, inv_length, wrap, props, par, kid,
                   d, opt, out, active):
     """:func:`gather_with` for the slots ``s0 <= s < s1`` (one thread)."""
     nk = len(zero)
-    Lx, Ly, Lz = length[0], length[1], length[2]
-    ix, iy, iz = inv_length[0], inv_length[1], inv_length[2]
     for s in range(s0, s1):
         if active.size and not active[s]:
             continue
-        xs = pos[s, 0]
-        ys = pos[s, 1]
-        zs = pos[s, 2]
-        acc = zero
         if wrap[s]:
-            for k in range(np.uint64(off[s]), np.uint64(off[s + 1])):
-                t = nbr[k]
-                # minimum image without branches (length 0 on open axes)
-                dx = nearest_image(xs - pos[t, 0], Lx, ix)
-                dy = nearest_image(ys - pos[t, 1], Ly, iy)
-                dz = nearest_image(zs - pos[t, 2], Lz, iz)
-                acc = term(s, t, dx, dy, dz, dx * dx + dy * dy + dz * dz, props, par, kid, d,
-                           opt, acc)
+            acc = _list_sum(term, zero, s, off, nbr, pos, length, inv_length, True, props, par,
+                            kid, d, opt)
         else:  # (no neighbour across a periodic boundary: the plain separation, the same value)
-            for k in range(np.uint64(off[s]), np.uint64(off[s + 1])):
-                t = nbr[k]
-                dx = xs - pos[t, 0]
-                dy = ys - pos[t, 1]
-                dz = zs - pos[t, 2]
-                acc = term(s, t, dx, dy, dz, dx * dx + dy * dy + dz * dz, props, par, kid, d,
-                           opt, acc)
+            acc = _list_sum(term, zero, s, off, nbr, pos, length, inv_length, False, props, par,
+                            kid, d, opt)
         for k in range(nk):
             out[s, k] = acc[k]
 
