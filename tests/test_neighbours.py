@@ -364,3 +364,39 @@ def test_lists_from_a_given_cell_order_equal_a_fresh_binning():
     for bad in ((x, Rs), (xs[:-1], Rs[:-1]), (xs, 1.5 * Rs)):
         with pytest.raises(ValueError, match="do not fit"):
             neighbour_lists(dom, np.ascontiguousarray(bad[0]), bad[1], cells)
+
+
+def test_lists_built_again_leave_the_lists_still_held_intact():
+    """The lists' fill writes into the buffer kept from the last build
+    (:func:`varsph.memory.kept_buffer`) only once no lists refer to it: lists still held
+    (and a view of them, and compacted lists) keep their entries through later builds, and
+    a build after they are dropped reuses their memory."""
+    from varsph.neighbours import spatial_order
+
+    rng = np.random.default_rng(11)
+    n = 3000
+    dom = Domain(3, box=[1.0] * 3, periodic=True)
+    R = np.full(n, 0.09)
+
+    def build(seed):
+        x = np.random.default_rng(seed).random((n, 3))
+        return NeighbourLists.build(dom, np.ascontiguousarray(x[spatial_order(dom, x, 0.09)]), R)
+
+    a = build(1)
+    a_nbr = a.nbr.copy()
+    b = build(2)
+    assert not np.shares_memory(a.nbr, b.nbr)
+    b_view = b.nbr[5:]
+    b_nbr = b.nbr.copy()
+    del b
+    c = build(3)
+    c.compact(dom, rng.uniform(0.5, 1.0, n) * R)  # (in place, in its buffer)
+    c_nbr = c.nbr.copy()
+    e = build(4)
+    assert np.array_equal(a.nbr, a_nbr) and np.array_equal(b_view, b_nbr[5:])
+    assert np.array_equal(c.nbr, c_nbr)
+    address = e.nbr.__array_interface__["data"][0]
+    del e
+    d = build(5)
+    assert d.nbr.__array_interface__["data"][0] == address
+    assert np.array_equal(a.nbr, a_nbr) and np.array_equal(c.nbr, c_nbr)

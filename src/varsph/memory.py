@@ -11,6 +11,9 @@ to be allocated (the neighbour lists and the force table).
 from __future__ import annotations
 
 import ctypes
+import sys
+
+import numpy as np
 
 _TRIM_ABOVE = 1 << 18
 """Release only for systems of at least this many particles: below it the pages kept (about
@@ -37,3 +40,31 @@ def release_free_memory(n_particles: int) -> None:
     libraries and for systems of fewer than ``_TRIM_ABOVE`` particles). Changes no data."""
     if _malloc_trim is not None and n_particles >= _TRIM_ABOVE:
         _malloc_trim(0)
+
+
+_KEPT: dict[str, np.ndarray] = {}
+"""The buffers of :func:`kept_buffer`, by name (each owns its memory)."""
+
+_KEPT_ROOM = 1.1
+"""A new kept buffer's size over the one asked for (the next builds' sizes vary a little)."""
+
+
+def kept_buffer(name: str, size: int, dtype: np.dtype | type, n_particles: int) -> np.ndarray:
+    """A 1-D array of ``size`` entries of ``dtype``, contents undefined, for the per-build
+    buffer ``name``: for systems of fewer than ``_TRIM_ABOVE`` particles a view of the buffer
+    kept from the last call, when it is large enough and no array refers to it any more (no
+    view of it is alive), else of a new buffer (``_KEPT_ROOM`` times larger), which is then
+    the one kept; for larger systems a new array, and nothing is kept (the peak memory there
+    is the lists after their compaction, which shrinks them in place: an owned array, whose
+    ``base`` is None). Not for arrays that a caller may hold past the next call but through
+    views of the result (all such views keep the buffer from being reused)."""
+    dtype = np.dtype(dtype)
+    if n_particles >= _TRIM_ABOVE:
+        _KEPT.pop(name, None)
+        return np.empty(size, dtype=dtype)
+    buf = _KEPT.pop(name, None)  # (held here alone while it is checked: one reference)
+    # (the references: `buf` and getrefcount's argument; every view of it holds one more)
+    if buf is None or buf.dtype != dtype or buf.size < size or sys.getrefcount(buf) > 2:
+        buf = np.empty(int(_KEPT_ROOM * size) + 1, dtype=dtype)
+    _KEPT[name] = buf
+    return buf[:size]

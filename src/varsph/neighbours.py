@@ -19,6 +19,7 @@ import numpy as np
 from .domain import Domain, nearest_image
 from .errors import StateError
 from .loops import move_down
+from .memory import kept_buffer
 from .simd import (
     COMPRESS_STORE,
     PERMUTE8,
@@ -610,7 +611,8 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
     spare = 2 * int(state[:, 3].max()) + _PAD
     need = (_REGION_MARGIN * per * slots).astype(np.int64) + spare
     base = np.concatenate([[0], np.cumsum(need)[:-1]]).astype(np.int64)
-    nbr = np.empty(int(need.sum()), dtype=np.uint32)
+    # (below memory._TRIM_ABOVE particles the buffer of the last build, its pages resident)
+    nbr = kept_buffer("lists", int(need.sum()), np.uint32, n)
     state[:, 0] = first
     state[:, 1] = base
     state[:, 2] = base + need
@@ -627,7 +629,7 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
         room = 2 * np.maximum(state[:, 3], spare)
         need = np.where(short, (1.1 * filled / done * slots).astype(np.int64) + room, need)
         new_base = np.concatenate([[0], np.cumsum(need)[:-1]]).astype(np.int64)
-        grown = np.empty(int(need.sum()), dtype=np.uint32)
+        grown = kept_buffer("lists", int(need.sum()), np.uint32, n)  # (not nbr: in use)
         for th in range(nt):
             grown[new_base[th]:new_base[th] + filled[th]] = nbr[base[th]:state[th, 1]]
         nbr, base = grown, new_base
@@ -635,7 +637,10 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
         state[:, 2] = base + need
     m = _join_regions(nbr, state, base)
     np.cumsum(off, out=off)
-    nbr.resize(m, refcheck=False)  # (nothing else refers to it: its memory shrinks in place)
+    if nbr.base is None:  # (a new array: nothing else refers to it, its memory shrinks in place)
+        nbr.resize(m, refcheck=False)
+    else:  # (a view of the kept buffer)
+        nbr = nbr[:m]
     return off, nbr
 
 
