@@ -193,7 +193,8 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, wrap, props, par,
     to rounding.
     """
     n = off.size - 1
-    # (through the prange also for one thread: measured faster than the same loop outside it)
+    # (through the prange also for one thread: prange code has numba's numpy error model, and
+    # outside it a division's zero-divisor check keeps the neighbour loop from vectorising)
     chunk = (n + nt - 1) // nt
     for th in nb.prange(nt):
         _gather_slots(term, zero, th * chunk, min(n, (th + 1) * chunk), off, nbr, pos, length,
