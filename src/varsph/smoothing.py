@@ -384,10 +384,11 @@ def solve_smoothing_length(
             f"smoothing length of particle {order[i]} did not converge after {total_iter} iterations: "
             f"H={H[i]!r}, bracket=[{lo[i]!r}, {hi[i]!r}], tolerance {tol:g}"
         )
-    # Closing pass at the final H: the grad-h sums with both weights; then the lists keep the
-    # pairs within max(H_i, H_j) (the candidates beyond add exact zeros).
-    S = list_sums(lists, H, zs, xs, kernel_id, d)
+    # The lists keep the pairs within max(H_i, H_j) at the final H (the candidates beyond add
+    # exact zeros to every sum); then the closing pass over them: the grad-h sums with both
+    # weights.
     lists.compact(domain, H)
+    S = list_sums(lists, H, zs, xs, kernel_id, d)
     return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, total_iter, False, order, lists,
                       xs is zs)
 
