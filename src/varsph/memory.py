@@ -56,8 +56,8 @@ def kept_buffer(name: str, size: int, dtype: np.dtype | type, n_particles: int) 
     view of it is alive), else of a new buffer (``_KEPT_ROOM`` times larger), which is then
     the one kept; for larger systems a new array, and nothing is kept (the peak memory there
     is the lists after their compaction, which shrinks them in place: an owned array, whose
-    ``base`` is None). Not for arrays that a caller may hold past the next call but through
-    views of the result (all such views keep the buffer from being reused)."""
+    ``base`` is None). A result, and every view of it, stays valid while held: the buffer it
+    views is then not reused."""
     dtype = np.dtype(dtype)
     if n_particles >= _TRIM_ABOVE:
         _KEPT.pop(name, None)

@@ -1035,6 +1035,11 @@ class NeighbourLists:
             inv[k] = 1.0 / domain.length[k]
         return cls(off=off, nbr=nbr, pos=pos3, length=length, inv_length=inv, wrap=wrap)
 
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """``(off, nbr, pos, length, inv_length, wrap)``: the lists' arguments of a gather
+        pass (:func:`varsph.loops.gather_with`), in its order."""
+        return self.off, self.nbr, self.pos, self.length, self.inv_length, self.wrap
+
     def compact(self, domain: Domain, radius: np.ndarray) -> None:
         """Keep the neighbours within ``max(R_s, R_t)``."""
         self.off, nbr = compact_csr(self.off, self.nbr, self.pos, self.length, self.inv_length,

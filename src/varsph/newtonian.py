@@ -362,9 +362,7 @@ class NewtonianFormulation:
         del columns, ih, cf  # (peak memory)
         par = np.array([0.0 if diss is None else diss.alpha_u])
         out_s = np.empty((n, 6))  # (every row is written)
-        _force_pass(self.kernel.id, d, opt)(lists.off, lists.nbr, lists.pos, lists.length,
-                                            lists.inv_length, lists.wrap, props, par, out_s,
-                                            n_threads())
+        _force_pass(self.kernel.id, d, opt)(*lists.arrays(), props, par, out_s, n_threads())
         del props  # (peak memory: the rates below are built without the table)
         out = scatter_rows(out_s, o)
         del out_s
@@ -401,8 +399,7 @@ class NewtonianFormulation:
         props = np.zeros((n, 5))
         put_table(props, [(0, rates.sound_speed), (1, rates.smoothing_length), (2, velocities)], o)
         out_s = np.zeros((n, 1))
-        _signal_pass(self.kernel.id, d)(lists.off, lists.nbr, lists.pos, lists.length,
-                                        lists.inv_length, lists.wrap, props, np.zeros(1),
+        _signal_pass(self.kernel.id, d)(*lists.arrays(), props, np.zeros(1),
                                         out_s.view(np.int64), n_threads())  # (written as bits)
         out = scatter_rows(out_s, o)
         return np.maximum(out[:, 0], 2.0 * rates.sound_speed)

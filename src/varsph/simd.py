@@ -46,6 +46,14 @@ def _contiguous(a, dtype) -> bool:
             and a.layout == "C")
 
 
+def _popcount8(builder, bits):
+    """IR: the number of set bits of the i8 ``bits``, as an i64."""
+    i8 = ir.IntType(8)
+    popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
+                                              "llvm.ctpop.i8")
+    return builder.zext(builder.call(popcount, [bits]), ir.IntType(64))
+
+
 def _store_kept(context, builder, out_type, out, w, values, mask):
     """IR: write the lanes of the ``<8 x i32>`` ``values`` where ``mask`` is set to
     ``out[w:]`` in order (``llvm.masked.compressstore``) and return their number (i64)."""
@@ -55,9 +63,7 @@ def _store_kept(context, builder, out_type, out, w, values, mask):
         builder.module, ir.FunctionType(ir.VoidType(), [values.type, dst.type, mask.type]),
         "llvm.masked.compressstore.v8i32")
     builder.call(store, [values, dst, mask])
-    popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
-                                              "llvm.ctpop.i8")
-    return builder.zext(builder.call(popcount, [builder.bitcast(mask, i8)]), ir.IntType(64))
+    return _popcount8(builder, builder.bitcast(mask, i8))
 
 
 def _splat(builder, value, n: int):
@@ -157,9 +163,7 @@ def _store8(context, builder, out_type, out, w, values, mask):
     dst = builder.gep(context.make_array(out_type)(context, builder, out).data, [w])
     st = builder.store(values, builder.bitcast(dst, values.type.as_pointer()))
     st.align = 4
-    popcount = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i8, [i8]),
-                                              "llvm.ctpop.i8")
-    return builder.zext(builder.call(popcount, [builder.trunc(mask, i8)]), ir.IntType(64))
+    return _popcount8(builder, builder.trunc(mask, i8))
 
 
 def _neighbours8_packed(shifted: bool):
@@ -319,7 +323,7 @@ def compress8_packed(typingctx, values, k, flags, j, out, w):
             permd = cgutils.get_or_insert_function(
                 builder.module, ir.FunctionType(v8i, [v8i, v8i]), "llvm.x86.avx2.permd")
             packed = builder.call(permd, [vals, lanes])
-        else:  # (any target: lane by lane, through memory)
+        else:  # (any target: lane by lane, extracted and inserted)
             packed = ir.Constant(v8i, ir.Undefined)
             for i in range(_LANES):
                 lane = builder.extract_element(lanes, ir.Constant(i32, i))

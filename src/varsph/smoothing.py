@@ -222,8 +222,7 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     opt = 0 if derivatives or x is None else _NO_DERIVATIVES
     run = (_z_pass(int(kernel_id), int(d), opt) if x is None or same
            else _zx_pass(int(kernel_id), int(d), opt))
-    run(lists.off, lists.nbr, lists.pos, lists.length, lists.inv_length, lists.wrap, props, out,
-        act, n_threads())
+    run(*lists.arrays(), props, out, act, n_threads())
     W0, _, dW0 = kernel_all(0.0, 1.0, int(kernel_id), int(d))  # the self term at H = 1
     _finish_sums(out, props, act, float(NORM[kernel_id, d - 1]), W0, dW0, int(d), nw, same)
     return out
