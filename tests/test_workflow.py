@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from functools import cache
 
 import numba as nb
 import numpy as np
@@ -216,6 +217,7 @@ def _broken_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
             acc[4] + f[4], acc[5] + f[5])
 
 
+@cache  # (as the real pass: each kernel, dimension and option compiles once, not every step)
 def _broken_pass(kid, d, opt):
     @nb.njit(parallel=True)
     def run(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
