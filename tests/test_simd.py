@@ -1,5 +1,5 @@
 """The vector intrinsics of the list search against plain numpy (on any CPU: without AVX-512
-LLVM emulates the compress-store)."""
+LLVM emulates the compress-store), and the gather passes' tuning attribute."""
 
 from __future__ import annotations
 
@@ -7,12 +7,15 @@ import numba as nb
 import numpy as np
 import pytest
 
+from varsph import simd
 from varsph.simd import (
+    GATHER_TUNING,
     compress8,
     compress8_packed,
     neighbours8,
     neighbours8_packed,
     neighbours8_unshifted,
+    tune_gathers,
 )
 
 
@@ -112,3 +115,31 @@ def test_neighbours8_equals_the_scalar_test(how):
         assert np.all(out[:w] == 12345)  # (nothing before w is written)
         past = out[w + (got if how == "compress" else 8):]
         assert np.all(past == 12345)
+
+
+@nb.njit(parallel=True)
+def _tuned_gather(a, idx, nt):
+    out = np.zeros(nt)
+    for th in nb.prange(nt):
+        tune_gathers()
+        acc = 0.0
+        for k in range(idx.size):
+            acc += a[idx[k]]
+        out[th] = acc
+    return out
+
+
+def test_tune_gathers_sets_the_tuning_of_its_loop_only():
+    """On x86 the parallel loop that calls :func:`varsph.simd.tune_gathers` is compiled with
+    the target's features plus :data:`varsph.simd.GATHER_TUNING` (one ``target-features``
+    attribute), and computes the same sums; elsewhere nothing is added."""
+    a = np.arange(100.0)
+    idx = np.arange(100)[::-1].copy()
+    assert np.array_equal(_tuned_gather(a, idx, 2), [4950.0, 4950.0])
+    ir = _tuned_gather.inspect_llvm(_tuned_gather.signatures[0])
+    tuned = [line for line in ir.splitlines() if '"target-features"' in line]
+    if simd._X86:
+        assert len(tuned) == 1
+        assert GATHER_TUNING in tuned[0]
+    else:
+        assert not tuned

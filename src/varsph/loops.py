@@ -25,6 +25,7 @@ from numba import types
 from numba.extending import intrinsic
 
 from .domain import min_image, nearest_image
+from .simd import tune_gathers
 from .threads import n_threads
 
 TERM_SIG = types.void(
@@ -197,6 +198,7 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, wrap, props, par,
     # outside it a division's zero-divisor check keeps the neighbour loop from vectorising)
     chunk = (n + nt - 1) // nt
     for th in nb.prange(nt):
+        tune_gathers()
         _gather_slots(term, zero, th * chunk, min(n, (th + 1) * chunk), off, nbr, pos, length,
                       inv_length, wrap, props, par, kid, d, opt, out, active)
 

@@ -1,16 +1,18 @@
 """Vector code the compiler does not find by itself: the list search's test of 8 consecutive
-candidate slots with their neighbours' indices written in order, either compress-stored
-(``llvm.masked.compressstore``, one ``vpcompressd`` with AVX-512: :func:`neighbours8`) or, on
-any CPU, as the block's first slot plus a row of a table of packed lane numbers, with one
-8-lane store (:func:`neighbours8_packed`, :func:`neighbours8_unshifted`).
+candidate slots with their neighbours' indices written in order, either packed in a register
+by a compress (``vpcompressd`` with AVX-512) and written with one masked store
+(:func:`neighbours8`), or, on any CPU, as the block's first slot plus a row of a table of
+packed lane numbers, with one 8-lane store (:func:`neighbours8_packed`,
+:func:`neighbours8_unshifted`); and the gather passes' tuning (:func:`tune_gathers`).
 
-:data:`COMPRESS_STORE` says whether the compiled code's target has the compress instruction;
-without it LLVM expands the intrinsic into scalar code, slower than the packed lanes, which
-the list search then uses instead. This module knows no physics.
+:data:`COMPRESS_STORE` says whether the compiled code's target has the compress instruction
+(AVX-512 F and VL); without it LLVM expands a compress-store into scalar code, slower than the
+packed lanes, which the list search then uses instead. This module knows no physics.
 """
 
 from __future__ import annotations
 
+from llvmlite import binding as llvm
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
@@ -32,7 +34,8 @@ def _target_features() -> set[str]:
 
 
 COMPRESS_STORE: bool = {"+avx512f", "+avx512vl"} <= _target_features()
-"""The compiled code's target has a compress-store instruction (AVX-512 F and VL)."""
+"""The compiled code's target has the compress instruction (``vpcompressd``: AVX-512 F and
+VL), which :func:`neighbours8` and :func:`compress8` then use."""
 
 PERMUTE8: bool = "+avx2" in _target_features()
 """The compiled code's target has a variable permute of 8 lanes of 32 bits (AVX2
@@ -56,14 +59,38 @@ def _popcount8(builder, bits):
 
 def _store_kept(context, builder, out_type, out, w, values, mask):
     """IR: write the lanes of the ``<8 x i32>`` ``values`` where ``mask`` is set to
-    ``out[w:]`` in order (``llvm.masked.compressstore``) and return their number (i64)."""
+    ``out[w:]`` in order and return their number (i64). Where :data:`COMPRESS_STORE`: the
+    lanes packed in a register (``llvm.x86.avx512.mask.compress``, ``vpcompressd`` to a
+    register), then a masked store of the first ``popcount(mask)`` lanes, so nothing past
+    them is written; not ``vpcompressd`` to memory, which is microcoded on AMD Zen 4 (the
+    list search took 1.7x as long with it: docs/engine.md). Elsewhere
+    ``llvm.masked.compressstore``, which LLVM expands into scalar code."""
+    i1 = ir.IntType(1)
     i8 = ir.IntType(8)
-    dst = builder.gep(context.make_array(out_type)(context, builder, out).data, [w])
+    i32 = ir.IntType(32)
+    v8b = ir.VectorType(i1, _LANES)
+    dst = builder.bitcast(builder.gep(context.make_array(out_type)(context, builder, out).data,
+                                      [w]), values.type.as_pointer())
+    count = _popcount8(builder, builder.bitcast(mask, i8))
+    if not COMPRESS_STORE:
+        store = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.VoidType(), [values.type, dst.type, v8b]),
+            "llvm.masked.compressstore.v8i32")
+        builder.call(store, [values, dst, mask])
+        return count
+    compress = cgutils.get_or_insert_function(
+        builder.module, ir.FunctionType(values.type, [values.type, values.type, v8b]),
+        "llvm.x86.avx512.mask.compress.v8i32")
+    packed = builder.call(compress, [values, ir.Constant(values.type, ir.Undefined), mask])
+    lane = ir.Constant(ir.VectorType(i32, _LANES), list(range(_LANES)))
+    first = builder.icmp_unsigned("<", lane, _splat(builder, builder.trunc(count, i32), _LANES))
+    # (the pointer's mangling: "p0" with opaque pointers, "p0v8i32" with typed ones)
+    ptr = "p0" if str(dst.type) == "ptr" else "p0v8i32"
     store = cgutils.get_or_insert_function(
-        builder.module, ir.FunctionType(ir.VoidType(), [values.type, dst.type, mask.type]),
-        "llvm.masked.compressstore.v8i32")
-    builder.call(store, [values, dst, mask])
-    return _popcount8(builder, builder.bitcast(mask, i8))
+        builder.module, ir.FunctionType(ir.VoidType(), [values.type, dst.type, i32, v8b]),
+        f"llvm.masked.store.v8i32.{ptr}")
+    builder.call(store, [packed, dst, ir.Constant(i32, 4), first])
+    return count
 
 
 def _splat(builder, value, n: int):
@@ -95,7 +122,8 @@ def _block_test_signature(x, y, z, r2, out):
 
 def _neighbours8_compress(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s,
                           out, w):
-    """The intrinsic :func:`neighbours8`: the test in 8 lanes, one compress-store."""
+    """The intrinsic :func:`neighbours8`: the test in 8 lanes, the passing lanes written by
+    :func:`_store_kept`."""
     sig = _block_test_signature(x, y, z, r2, out)
     if sig is None:
         return None
@@ -247,7 +275,8 @@ _PACKED_DOC = """
 neighbours8 = intrinsic(_neighbours8_compress)
 neighbours8.__doc__ = _TEST_DOC + """
 
-    One compress-store (``vpcompressd`` with AVX-512): ``out`` (uint32, contiguous) needs room
+    The passing lanes packed in a register (``vpcompressd`` with AVX-512) and written with one
+    masked store: ``out`` (uint32, contiguous) needs room
     for ``valid`` entries from ``w``; nothing past the passing entries is written."""
 
 neighbours8_packed = intrinsic(_neighbours8_packed(True))
@@ -330,5 +359,40 @@ def compress8_packed(typingctx, values, k, flags, j, out, w):
                 packed = builder.insert_element(packed, builder.extract_element(vals, lane),
                                                 ir.Constant(i32, i))
         return _store8(context, builder, signature.args[4], aout, w_, packed, m)
+
+    return sig, codegen
+
+
+GATHER_TUNING = "+prefer-256-bit,+prefer-no-gather"
+"""LLVM tuning features of the gather passes (:func:`tune_gathers`; x86 only): vectors of at
+most 256 bits, and a neighbour's columns loaded one by one instead of with gather
+instructions. These are tuning flags, not instructions: the code runs on the same CPUs."""
+
+_X86: bool = llvm.get_process_triple().startswith(("x86_64", "i386", "i686"))
+
+
+def _codegen_features(context) -> str:
+    """The CPU features the target context compiles for (the host's as numba reports them,
+    or ``NUMBA_CPU_FEATURES``)."""
+    features = getattr(context.codegen(), "_tm_features", None)
+    return features if features else ",".join(sorted(_target_features()))
+
+
+@intrinsic
+def tune_gathers(typingctx):
+    """Compile the function this is called in (a gather pass's parallel loop) with
+    :data:`GATHER_TUNING` added to the target's features (the LLVM function attribute
+    ``target-features``; nothing on other architectures). On AMD Zen 4 (AVX-512) LLVM's cost
+    model otherwise loads the neighbours' columns with 512-bit gathers, and the force and
+    density passes took 1.3x as long (docs/engine.md); on the other CPUs measured it already
+    loads them one by one. Returns nothing and generates no code."""
+    sig = types.none()
+
+    def codegen(context, builder, signature, args):
+        attrs = builder.function.attributes
+        if _X86 and not any(a.startswith('"target-features"') for a in attrs):
+            # (a string attribute, which llvmlite's keyword list does not hold)
+            set.add(attrs, f'"target-features"="{_codegen_features(context)},{GATHER_TUNING}"')
+        return context.get_dummy_value()
 
     return sig, codegen
