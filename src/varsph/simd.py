@@ -63,7 +63,7 @@ def _store_kept(context, builder, out_type, out, w, values, mask):
     lanes packed in a register (``llvm.x86.avx512.mask.compress``, ``vpcompressd`` to a
     register), then a masked store of the first ``popcount(mask)`` lanes, so nothing past
     them is written; not ``vpcompressd`` to memory, which is microcoded on AMD Zen 4 (the
-    list search took 1.7x as long with it: docs/engine.md). Elsewhere
+    equal-work evaluation took 1.6x as long with it: docs/engine.md). Elsewhere
     ``llvm.masked.compressstore``, which LLVM expands into scalar code."""
     i1 = ir.IntType(1)
     i8 = ir.IntType(8)
