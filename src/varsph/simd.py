@@ -21,16 +21,19 @@ from numba.extending import intrinsic
 _LANES = 8
 
 
-def _target_features() -> set[str]:
-    """The CPU features numba compiles for: ``NUMBA_CPU_FEATURES`` when set, else the host's
-    as numba reports them (which honours ``NUMBA_ENABLE_AVX=0``)."""
+def _target_feature_string() -> str:
+    """The CPU features numba compiles for, as LLVM spells them: ``NUMBA_CPU_FEATURES`` when
+    set, else the host's as numba reports them (which honours ``NUMBA_ENABLE_AVX=0``)."""
     from numba.core import config
     from numba.core.codegen import get_host_cpu_features
 
     features = config.CPU_FEATURES
-    if features is None:
-        features = get_host_cpu_features()
-    return set(features.split(","))
+    return get_host_cpu_features() if features is None else features
+
+
+def _target_features() -> set[str]:
+    """The set of :func:`_target_feature_string`."""
+    return set(_target_feature_string().split(","))
 
 
 COMPRESS_STORE: bool = {"+avx512f", "+avx512vl"} <= _target_features()
@@ -82,8 +85,7 @@ def _store_kept(context, builder, out_type, out, w, values, mask):
         builder.module, ir.FunctionType(values.type, [values.type, values.type, v8b]),
         "llvm.x86.avx512.mask.compress.v8i32")
     packed = builder.call(compress, [values, ir.Constant(values.type, ir.Undefined), mask])
-    lane = ir.Constant(ir.VectorType(i32, _LANES), list(range(_LANES)))
-    first = builder.icmp_unsigned("<", lane, _splat(builder, builder.trunc(count, i32), _LANES))
+    first = _lanes_below(builder, count)
     # (the pointer's mangling: "p0" with opaque pointers, "p0v8i32" with typed ones)
     ptr = "p0" if str(dst.type) == "ptr" else "p0v8i32"
     store = cgutils.get_or_insert_function(
@@ -99,6 +101,13 @@ def _splat(builder, value, n: int):
     undef = ir.Constant(ir.VectorType(value.type, n), ir.Undefined)
     v = builder.insert_element(undef, value, ir.Constant(i32, 0))
     return builder.shuffle_vector(v, undef, ir.Constant(ir.VectorType(i32, n), [0] * n))
+
+
+def _lanes_below(builder, n):
+    """IR: the ``<8 x i1>`` mask of the lanes ``k < n`` (``n`` an i64; below 0: none)."""
+    i32 = ir.IntType(32)
+    lane = ir.Constant(ir.VectorType(i32, _LANES), list(range(_LANES)))
+    return builder.icmp_signed("<", lane, _splat(builder, builder.trunc(n, i32), _LANES))
 
 
 def _load_lanes(context, builder, array_type, array, at, vt, align: int):
@@ -155,7 +164,7 @@ def _neighbours8_compress(typingctx, x, y, z, r2, lo, valid, x0, y0, z0, shx, sh
         idx = builder.add(splat(builder.trunc(lo_, i32), v8i), lane)
         mask = builder.and_(
             builder.and_(builder.fcmp_ordered("<", d2, rmax),
-                         builder.icmp_signed("<", lane, splat(builder.trunc(nv, i32), v8i))),
+                         _lanes_below(builder, nv)),
             builder.icmp_unsigned("!=", idx, splat(builder.trunc(s_, i32), v8i)))
         return _store_kept(context, builder, signature.args[14], aout, w_, idx, mask)
 
@@ -304,8 +313,7 @@ def compress8(typingctx, values, k, flags, j, valid, out, w):
         i32 = ir.IntType(32)
         v8i = ir.VectorType(i32, _LANES)
         v8b = ir.VectorType(i8, _LANES)
-        lane = ir.Constant(v8i, list(range(_LANES)))
-        live = builder.icmp_signed("<", lane, _splat(builder, builder.trunc(nv, i32), _LANES))
+        live = _lanes_below(builder, nv)
 
         def load8(k, a, at, vt):
             return _load_lanes(context, builder, signature.args[k], a, at, vt, 1)
@@ -371,13 +379,6 @@ instructions. These are tuning flags, not instructions: the code runs on the sam
 _X86: bool = llvm.get_process_triple().startswith(("x86_64", "i386", "i686"))
 
 
-def _codegen_features(context) -> str:
-    """The CPU features the target context compiles for (the host's as numba reports them,
-    or ``NUMBA_CPU_FEATURES``)."""
-    features = getattr(context.codegen(), "_tm_features", None)
-    return features if features else ",".join(sorted(_target_features()))
-
-
 @intrinsic
 def tune_gathers(typingctx):
     """Compile the function this is called in (a gather pass's parallel loop) with
@@ -392,7 +393,7 @@ def tune_gathers(typingctx):
         attrs = builder.function.attributes
         if _X86 and not any(a.startswith('"target-features"') for a in attrs):
             # (a string attribute, which llvmlite's keyword list does not hold)
-            set.add(attrs, f'"target-features"="{_codegen_features(context)},{GATHER_TUNING}"')
+            set.add(attrs, f'"target-features"="{_target_feature_string()},{GATHER_TUNING}"')
         return context.get_dummy_value()
 
     return sig, codegen
