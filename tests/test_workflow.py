@@ -148,6 +148,16 @@ def test_fuzz_build_only_raises_varsph_errors(key, value):
         pass
 
 
+@pytest.mark.parametrize("dimension", [1, 3])
+@pytest.mark.parametrize("rho_left", [5.757679379753722e-231, 1e-6, 1e300])
+def test_shock_tube_refuses_a_density_ratio_that_asks_for_too_many_particles(dimension, rho_left):
+    """An extreme density ratio (a fuzzed example) is a ConfigError before any array is made,
+    not numpy's size error or a memory error."""
+    cfg = config.resolve(overrides={"rho_left": rho_left, "n_left": 40, "dimension": dimension})
+    with pytest.raises(ConfigError, match="particles"):
+        problems.get("shock_tube").build(**cfg.params)
+
+
 # ----------------------------------------------------------------------------- restarts
 
 def _interrupted_then_restarted(tmp_path, name, t_end, **params):

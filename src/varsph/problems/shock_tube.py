@@ -41,9 +41,22 @@ def check_states(p: dict[str, Any]) -> None:
         raise ConfigError(f"x0 must be in [0.05, 0.95], got {p['x0']!r}")
 
 
+_MAX_POINTS = 10**7
+"""The most lattice points along a segment of the tube, in a cross-section and in all (a
+larger count, from an extreme density ratio, is refused before the particles are made)."""
+
+
+def _points(count: float, where: str) -> int:
+    """``count`` rounded (at least 1), or :class:`ConfigError` above :data:`_MAX_POINTS`."""
+    if not count <= _MAX_POINTS:
+        raise ConfigError(f"the densities ask for {count:.4g} particles {where}, more than "
+                          f"{_MAX_POINTS:g}: use a smaller density ratio or n_left")
+    return max(1, int(round(count)))
+
+
 def _segment(a: float, b: float, spacing: float) -> np.ndarray:
     """Lattice points in ``[a, b)`` with about ``spacing``, adjusted to fill the segment evenly."""
-    n = max(1, int(round((b - a) / spacing)))
+    n = _points((b - a) / spacing, f"along x in [{a:.3g}, {b:.3g})")
     return a + (np.arange(n) + 0.5) * (b - a) / n
 
 
@@ -77,7 +90,8 @@ def build(p: dict[str, Any]) -> Simulation:
         width = np.full(d - 1, w)
 
         def cross_section(spacing: float) -> tuple[np.ndarray, float]:
-            k = max(1, int(round(w / spacing)))
+            k = _points(w / spacing, "across the slab")
+            _points(float(k) ** (d - 1), "in a cross-section of the slab")
             axes = [(np.arange(k) + 0.5) * w / k] * (d - 1)
             g = np.meshgrid(*axes, indexing="ij")
             return np.stack([a.ravel() for a in g], axis=1), (w / k) ** (d - 1)
@@ -92,10 +106,12 @@ def build(p: dict[str, Any]) -> Simulation:
         (1.0, 2.0 - x0, right_x, cross_r, -p["v_right"], rr, p["P_right"]),
         (2.0 - x0, 2.0, left_x, cross_l, -p["v_left"], rl, p["P_left"]),
     ]
+    lattices = [_segment(a, b, sx) for a, b, sx, *_ in segments]
+    _points(sum(xs.size * seg[3].shape[0] for xs, seg in zip(lattices, segments, strict=True)),
+            "in all")
     pos, vel, u = [], [], []
     g = p["gamma"]
-    for a, b, sx, cs, v, rho, P in segments:
-        xs = _segment(a, b, sx)
+    for xs, (_, _, _, cs, v, rho, P) in zip(lattices, segments, strict=True):
         n = xs.size * cs.shape[0]
         block = np.empty((n, d))
         block[:, 0] = np.repeat(xs, cs.shape[0])
