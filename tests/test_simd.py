@@ -10,12 +10,14 @@ import pytest
 from varsph import simd
 from varsph.simd import (
     GATHER_TUNING,
+    WIDE_GATHER_TUNING,
     compress8,
     compress8_packed,
     neighbours8,
     neighbours8_packed,
     neighbours8_unshifted,
     tune_gathers,
+    wide_vectors,
 )
 
 
@@ -117,29 +119,47 @@ def test_neighbours8_equals_the_scalar_test(how):
         assert np.all(past == 12345)
 
 
-@nb.njit(parallel=True)
-def _tuned_gather(a, idx, nt):
-    out = np.zeros(nt)
-    for th in nb.prange(nt):
-        tune_gathers()
-        acc = 0.0
-        for k in range(idx.size):
-            acc += a[idx[k]]
-        out[th] = acc
-    return out
+@nb.njit(inline="always")
+def _plain_term(x):
+    return x
 
 
-def test_tune_gathers_sets_the_tuning_of_its_loop_only():
+@wide_vectors
+@nb.njit(inline="always")
+def _wide_term(x):
+    return x
+
+
+def _tuned_gather(term):
+    @nb.njit(parallel=True)
+    def run(a, idx, nt):
+        out = np.zeros(nt)
+        for th in nb.prange(nt):
+            tune_gathers(term)
+            acc = 0.0
+            for k in range(idx.size):
+                acc += term(a[idx[k]])
+            out[th] = acc
+        return out
+    return run
+
+
+@pytest.mark.parametrize(("term", "tuning"), [(_plain_term, GATHER_TUNING),
+                                              (_wide_term, WIDE_GATHER_TUNING)])
+def test_tune_gathers_sets_the_tuning_of_its_loop_only(term, tuning):
     """On x86 the parallel loop that calls :func:`varsph.simd.tune_gathers` is compiled with
     the target's features plus :data:`varsph.simd.GATHER_TUNING` (one ``target-features``
-    attribute), and computes the same sums; elsewhere nothing is added."""
+    attribute), or :data:`varsph.simd.WIDE_GATHER_TUNING` for a term marked with
+    :func:`varsph.simd.wide_vectors`, and computes the same sums; elsewhere nothing is
+    added."""
+    run = _tuned_gather(term)
     a = np.arange(100.0)
     idx = np.arange(100)[::-1].copy()
-    assert np.array_equal(_tuned_gather(a, idx, 2), [4950.0, 4950.0])
-    ir = _tuned_gather.inspect_llvm(_tuned_gather.signatures[0])
+    assert np.array_equal(run(a, idx, 2), [4950.0, 4950.0])
+    ir = run.inspect_llvm(run.signatures[0])
     tuned = [line for line in ir.splitlines() if '"target-features"' in line]
     if simd._X86:
         assert len(tuned) == 1
-        assert GATHER_TUNING in tuned[0]
+        assert f'"target-features"="{simd._target_feature_string()},{tuning}"' in tuned[0]
     else:
         assert not tuned

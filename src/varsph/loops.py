@@ -198,7 +198,7 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, wrap, props, par,
     # outside it a division's zero-divisor check keeps the neighbour loop from vectorising)
     chunk = (n + nt - 1) // nt
     for th in nb.prange(nt):
-        tune_gathers()
+        tune_gathers(term)
         _gather_slots(term, zero, th * chunk, min(n, (th + 1) * chunk), off, nbr, pos, length,
                       inv_length, wrap, props, par, kid, d, opt, out, active)
 

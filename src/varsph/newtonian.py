@@ -29,6 +29,7 @@ from .loops import FAST, TERM_SIG, float_bits, gather_with, put_table, scatter_r
 from .memory import release_free_memory
 from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
+from .simd import wide_vectors
 from .smoothing import Smoothing, check_settings, fixed_smoothing, solve_smoothing_length
 from .threads import n_threads
 
@@ -92,6 +93,7 @@ _EQUAL_ALPHA = 32
 ``alpha_ab = alpha_a`` and the neighbour's column is not read."""
 
 
+@wide_vectors  # (8 lanes with AVX-512: 1.1x faster than 4 on AMD Zen 4, docs/engine.md)
 @nb.njit(inline="always")
 def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """The step's pair term, gather form (contract of :func:`varsph.loops.gather_with`).

@@ -376,24 +376,46 @@ GATHER_TUNING = "+prefer-256-bit,+prefer-no-gather"
 most 256 bits, and a neighbour's columns loaded one by one instead of with gather
 instructions. These are tuning flags, not instructions: the code runs on the same CPUs."""
 
+WIDE_GATHER_TUNING = "+prefer-no-gather"
+"""The tuning of a pass whose term is marked with :func:`wide_vectors`: the columns loaded one
+by one as in :data:`GATHER_TUNING`, in vectors as wide as the target's (512 bits with
+AVX-512)."""
+
 _X86: bool = llvm.get_process_triple().startswith(("x86_64", "i386", "i686"))
 
 
+def wide_vectors(term):
+    """Mark the gather term ``term`` (a compiled function) to be compiled with
+    :data:`WIDE_GATHER_TUNING` instead of :data:`GATHER_TUNING`: for a term with much
+    arithmetic per neighbour, where 8 lanes of AVX-512 beat the 4 of 256-bit vectors (the
+    force pass on AMD Zen 4: docs/engine.md). Returns ``term``."""
+    term.__dict__["_wide_vectors"] = True
+    return term
+
+
+def _tuning_of(term) -> str:
+    """The tuning features of a pass over ``term`` (the numba type of the term's function)."""
+    dispatcher = getattr(term, "dispatcher", None)
+    return WIDE_GATHER_TUNING if getattr(dispatcher, "_wide_vectors", False) else GATHER_TUNING
+
+
 @intrinsic
-def tune_gathers(typingctx):
-    """Compile the function this is called in (a gather pass's parallel loop) with
-    :data:`GATHER_TUNING` added to the target's features (the LLVM function attribute
+def tune_gathers(typingctx, term):
+    """Compile the function this is called in (a gather pass's parallel loop over ``term``)
+    with :data:`GATHER_TUNING` (or, for a term marked with :func:`wide_vectors`,
+    :data:`WIDE_GATHER_TUNING`) added to the target's features (the LLVM function attribute
     ``target-features``; nothing on other architectures). On AMD Zen 4 (AVX-512) LLVM's cost
     model otherwise loads the neighbours' columns with 512-bit gathers, and the force and
     density passes took 1.3x as long (docs/engine.md); on the other CPUs measured it already
     loads them one by one. Returns nothing and generates no code."""
-    sig = types.none()
+    sig = types.none(term)
+    tuning = _tuning_of(term)
 
     def codegen(context, builder, signature, args):
         attrs = builder.function.attributes
         if _X86 and not any(a.startswith('"target-features"') for a in attrs):
             # (a string attribute, which llvmlite's keyword list does not hold)
-            set.add(attrs, f'"target-features"="{_target_feature_string()},{GATHER_TUNING}"')
+            set.add(attrs, f'"target-features"="{_target_feature_string()},{tuning}"')
         return context.get_dummy_value()
 
     return sig, codegen
