@@ -35,8 +35,9 @@ import numpy as np
 
 
 def varsph_case(pos, vel, N, H, threads):
-    """varsph's evaluation of the case, warmed up (compiled or loaded from the cache): a
-    function that runs one and returns its rates."""
+    """varsph's evaluation of the case, warmed up (compiled or loaded from the cache):
+    ``(run, ids)``, ``run()`` runs one and returns its rates, whose row ``k`` is the particle
+    ``ids[k]`` of the set given."""
     from varsph import Simulation
     from varsph.threads import set_threads
 
@@ -45,8 +46,10 @@ def varsph_case(pos, vel, N, H, threads):
                                  fixed_h=True, smoothing_length=H, gamma=5.0 / 3.0,
                                  dissipation={"switch": False, "alpha_u": 0.0, "alpha_min": 1.0,
                                               "alpha_max": 1.0}, dt=1e-4)
-    sim._evaluate()  # compile / load the cache
-    return sim._evaluate
+    # compile / load the cache, and put the particles in cell order as a run's first step
+    # does (Simulation.keep_cell_order)
+    sim.sort_particles()
+    return sim._evaluate, sim.ids
 
 
 def pysph_case(pos, vel, N, H):
@@ -108,7 +111,7 @@ def main(argv=None) -> int:
     for n in args.n:
         pos, vel, N = make_box(n)
         H = np.full(N, 2.4 / round(N ** (1.0 / 3.0)))
-        run_v = varsph_case(pos, vel, N, H, args.threads)
+        run_v, ids = varsph_case(pos, vel, N, H, args.threads)
         run_p, pa = pysph_case(pos, vel, N, H) if have_pysph else (None, None)
         # the two codes take turns, so that both see the same phases of the machine's speed
         tv, tp = [], []
@@ -128,7 +131,7 @@ def main(argv=None) -> int:
             pairs = np.array(tp) / np.array(tv)
             rec["ratio_per_turn"] = pairs.tolist()
             # same density (summation density with the same kernel and neighbours)
-            rec["density_max_rel_diff"] = float(np.max(np.abs(pa.rho / rates.density - 1.0)))
+            rec["density_max_rel_diff"] = float(np.max(np.abs(pa.rho[ids] / rates.density - 1.0)))
             line += (f" {rec['pysph_s']:>10.4f} {rec['pysph_updates_per_s']:>9.2e} {rec['ratio']:>6.2f}"
                      f" {pairs.min():>5.2f}-{pairs.max():<5.2f}"
                      f" {rec['neighbours_per_particle']:>9.1f} {rec['density_max_rel_diff']:>12.2e}")

@@ -59,5 +59,6 @@ def reversal_error(d: int, reference: str, steps: int = 100) -> tuple[float, flo
     for _ in range(steps):
         sim.step()
     size = np.ptp(x0, axis=0).max()
+    x0, v0 = x0[sim.ids], v0[sim.ids]  # (by particle id: the steps may have changed the order)
     return (float(np.abs(sim.state.positions - x0).max() / size),
             float(np.abs(sim.state.velocities + v0).max() / np.abs(v0).max()))

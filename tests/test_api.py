@@ -165,3 +165,78 @@ def test_wrap_never_returns_the_upper_corner():
     x = np.array([[0.4 - 1e-17], [0.1 - 1e-17], [0.7], [-0.2]])
     dom.wrap(x)
     assert np.all((x >= 0.1) & (x < 0.4))
+
+
+# ----------------------------------------------------------------------------- particle order
+
+def _shuffled_box(keep: bool, n: int = 4000, **kw) -> varsph.Simulation:
+    from varsph.bench import make_box
+
+    pos, vel, n = make_box(n, shuffle=True)  # (a random order: far from the cell order)
+    sim = varsph.Simulation.from_arrays(pos, vel, 1.0 / n, 1.5, dimension=3, box=np.ones(3),
+                                        periodic=True, dissipation=True, **kw)
+    sim.keep_cell_order = keep
+    return sim
+
+
+def test_keeping_the_cell_order_changes_indices_not_results():
+    """``keep_cell_order`` (the default) puts the particles in the cell order of the
+    neighbour search, ``ids`` with them; per particle the run is the same bit for bit as one
+    in the order given."""
+    from varsph.loops import displaced
+
+    a, b = _shuffled_box(True), _shuffled_box(False)
+    n = a.state.n
+    for _ in range(3):
+        a.step(2e-4)
+        b.step(2e-4)
+    assert np.array_equal(b.ids, np.arange(n))
+    assert not np.array_equal(a.ids, np.arange(n))
+    assert np.array_equal(np.sort(a.ids), np.arange(n))
+    for name in ("positions", "velocities", "masses", "thermal", "smoothing_length", "alpha"):
+        assert np.array_equal(getattr(a.state, name), getattr(b.state, name)[a.ids]), name
+    ra, rb = a.rates(), b.rates()
+    for name in ("acceleration", "du_dt", "density", "pressure", "internal_energy",
+                 "smoothing_length", "div_v", "dalpha_dt", "viscous_heating", "conduction"):
+        assert np.array_equal(getattr(ra, name), getattr(rb, name)[a.ids]), name
+    # the passes' frame: about the state's order for a, a random permutation of it for b
+    assert displaced(ra.smoothing.order, 64) * 8 <= n
+    assert displaced(rb.smoothing.order, 64) > 0.9 * n
+    # the pairs, as particle indices, are those of the new indices
+    pa = set(zip(a.ids[ra.smoothing.pi].tolist(), a.ids[ra.smoothing.pj].tolist(), strict=True))
+    pb = set(zip(rb.smoothing.pi.tolist(), rb.smoothing.pj.tolist(), strict=True))
+    assert {tuple(sorted(p)) for p in pa} == pb
+
+
+def test_restart_after_the_order_changed_is_bit_identical(tmp_path):
+    """A run in a random order is put in cell order by its first step; a restart from a
+    later snapshot (stored in the new order) repeats the run bit for bit, and the queries
+    in between (rates, snapshots) leave the order alone."""
+    a = _shuffled_box(True, n=1500, dt=2e-4)
+    a.run(1e-3, tmp_path / "A", snapshots=2)
+    given = varsph.load(tmp_path / "A" / "snapshot_0000.h5").fields["ParticleIDs"]
+    middle = varsph.load(tmp_path / "A" / "snapshot_0001.h5").fields["ParticleIDs"]
+    assert np.array_equal(given, np.arange(a.state.n))
+    assert not np.array_equal(middle, given)
+    b = varsph.Simulation.from_snapshot(tmp_path / "A" / "snapshot_0001.h5")
+    ids = b.ids.copy()
+    b.rates()
+    assert np.array_equal(b.ids, ids)
+    b.run(1e-3, tmp_path / "B")
+    fa = varsph.load(tmp_path / "A" / "snapshot_0002.h5").fields
+    fb = varsph.load(tmp_path / "B" / "snapshot_0002.h5").fields
+    assert np.array_equal(fa["ParticleIDs"], a.ids)
+    for key, arr in fa.items():
+        assert np.array_equal(arr, fb[key]), key
+
+
+def test_sort_particles_puts_a_state_in_cell_order_now():
+    """:meth:`Simulation.sort_particles` sorts a state given in a random order at once (the
+    rates then in the same order, and unchanged per particle)."""
+    from varsph.loops import displaced
+
+    sim = _shuffled_box(False)
+    before = sim.rates().acceleration.copy()
+    sim.sort_particles()
+    assert displaced(sim.rates().smoothing.order, 0) == 0
+    assert np.array_equal(sim.rates().acceleration, before[sim.ids])

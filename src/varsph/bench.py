@@ -147,6 +147,8 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
                                      periodic=True, fixed_h=True, smoothing_length=H,
                                      dissipation={"switch": False, "alpha_u": 0.0}, dt=1e-4)
 
+        sim.sort_particles()  # (in cell order, as a run's first step puts them)
+
         def work():
             sim._evaluate()
     del pos, vel

@@ -283,6 +283,50 @@ def _permute_rows(a, order, out, scatter):
             out[dst, c] = a[src, c]
 
 
+@nb.njit(cache=True, parallel=True)
+def _displaced(order, window):
+    count = 0
+    for s in nb.prange(order.size):
+        count += abs(np.int64(order[s]) - s) > window
+    return count
+
+
+def displaced(order: np.ndarray, window: int) -> int:
+    """The number of slots ``s`` of the permutation ``order`` (``(N,)`` integers) that hold an
+    index more than ``window`` away, ``|order[s] - s| > window``: how far a gather with it is
+    from reading memory in order."""
+    return int(_displaced(order, int(window))) if order.size else 0
+
+
+def permute_rows_in_place(arrays: list[np.ndarray | None], order: np.ndarray) -> None:
+    """``a[...] = a[order]`` (along the first axis) for each array of ``arrays``: an array
+    listed twice (the same object) is permuted once, ``None`` is skipped, and arrays that
+    overlap otherwise raise ``ValueError`` before any is written. Each goes through one
+    scratch buffer, allocated before the first is written (so no array is left permuted and
+    another not by a failed allocation); float64 arrays in one parallel compiled pass."""
+    n = order.size
+    distinct: list[np.ndarray] = []
+    for a in arrays:
+        if a is None or any(a is b for b in distinct):
+            continue
+        if a.shape[:1] != (n,) or not a.flags.writeable:
+            raise ValueError(f"an array of shape {a.shape} cannot be permuted in place by "
+                             f"an order of {n} rows")
+        if any(np.may_share_memory(a, b) for b in distinct):
+            raise ValueError("arrays to permute in place overlap")
+        distinct.append(a)
+    if not distinct or n == 0:
+        return
+    scratch = np.empty(max(a.nbytes for a in distinct), dtype=np.uint8)
+    for a in distinct:
+        tmp = scratch[:a.nbytes].view(a.dtype).reshape(a.shape)
+        if a.dtype == np.float64 and a.ndim <= 2:
+            _permute_rows(a.reshape(n, -1), order, tmp.reshape(n, -1), False)
+        else:
+            np.take(a, order, axis=0, out=tmp)
+        a[...] = tmp
+
+
 def take_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
     """``a[order]`` along the first axis, as a new contiguous array (a float64 ``a``, ``(N,)``
     or ``(N, m)``, in one parallel compiled pass; other dtypes through numpy). ``order`` holds

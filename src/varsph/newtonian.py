@@ -14,7 +14,7 @@ momentum and angular momentum are conserved to rounding; the energy rate sums to
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import cache
 
 import numba as nb
@@ -232,6 +232,12 @@ class Rates:
     """Per-particle viscous ``du/dt`` (never negative)."""
     conduction: np.ndarray | None = None
     """Per-particle ``du/dt`` from artificial conduction."""
+
+    def particle_arrays(self) -> list[np.ndarray | None]:
+        """The per-particle arrays, those of :attr:`smoothing` included (some may be the
+        same array, or ``None``)."""
+        return ([getattr(self, f.name) for f in fields(self) if f.name != "smoothing"]
+                + self.smoothing.particle_arrays())
 
 
 class NewtonianFormulation:

@@ -271,6 +271,14 @@ class RelativisticSimulation(Simulation):
         with np.errstate(divide="ignore"):
             return float(np.min(fraction * rates.w / du))
 
+    keep_cell_order = False
+    """The relativistic runs keep the particles in the order given."""
+
+    def sort_particles(self) -> None:
+        """Not available here: the relativistic runs keep the particles in the order given."""
+        raise ConfigError("sort_particles is for Newtonian simulations; a relativistic run "
+                          "keeps its particles in the order given")
+
     def step(self, dt: float | None = None) -> float:
         """Advance one step of ``dt`` (default :meth:`timestep`); the state is restored on failure."""
         if dt is None:

@@ -14,6 +14,7 @@ from .dissipation import Dissipation
 from .domain import Domain
 from .errors import ConfigError, ConservationError, ConvergenceError, StateError, VarsphError
 from .integrators import Leapfrog, cfl_timestep
+from .loops import displaced, permute_rows_in_place
 from .newtonian import NewtonianFormulation, Rates
 from .state import State, validate_arrays
 from .threads import threads_for
@@ -29,12 +30,24 @@ def _as_array(name: str, value: Any, shape: tuple[int, ...] | None = None) -> np
     return arr
 
 
+_REORDER_WINDOW = 64
+"""Places (array rows) a particle may lie from its place in the cell order before it counts as
+out of order (:attr:`Simulation.keep_cell_order`)."""
+
+
 class Simulation:
     """A particle system with its formulation and time integrator.
 
     Use :meth:`from_arrays` or a problem's ``build`` to make one. ``rates()`` evaluates the
     current state without advancing it, ``step()`` advances one step and ``run()`` advances to a
     time, writing snapshots and ``diagnostics.csv``.
+
+    The particles are kept in the cell order of the neighbour search (``keep_cell_order``,
+    default ``True``): a step after which many of them have moved out of that order puts the
+    state (``ids`` included) and the rates back in it, so index ``k`` is the particle
+    ``ids[k]``; results per particle do not depend on it beyond rounding. Queries (``rates()``,
+    snapshots, diagnostics) never change it. Set ``keep_cell_order = False`` to keep the order
+    given; :meth:`sort_particles` sorts now.
     """
 
     def __init__(self, domain: Domain, formulation: NewtonianFormulation, state: State, *,
@@ -171,6 +184,36 @@ class Simulation:
         if rates is not None:
             self.state.smoothing_length = rates.smoothing_length
 
+    keep_cell_order: bool = True
+    """Keep the particles in the cell order of the neighbour search (default): after a step
+    in which more than 1/8 of the particles came to lie more than 64 places from their place
+    in that order, the state and the rates are put in it (``ids`` included: a particle keeps
+    its identifier, its index changes), so that the passes read memory in order. Results per
+    particle are the same bit for bit in any order unless two particles of a neighbour-search
+    cell share their first coordinate (a lattice at rest: then the same to rounding); sums
+    over all particles (the diagnostics' totals) differ at rounding level. Only :meth:`step`
+    and :meth:`sort_particles` change the order. ``False`` keeps the order given."""
+
+    def sort_particles(self) -> None:
+        """Put the particles in the cell order of the neighbour search now (``ids`` with
+        them), as :meth:`step` does when they have moved out of it (:attr:`keep_cell_order`).
+        Evaluates the rates if they are not at hand; nothing else changes."""
+        self._rates_for_step()
+        self._reorder(force=True)
+
+    def _reorder(self, force: bool = False) -> None:
+        """Put state and step rates in the frame of the step rates when it is far from the
+        state's order (:attr:`keep_cell_order`), or with ``force`` when it is not the same.
+        The arrays are permuted in place (:func:`varsph.loops.permute_rows_in_place`: one
+        scratch array, peak memory), so arrays shared stay shared."""
+        sm = self._step.smoothing
+        o = sm.order
+        far = displaced(o, _REORDER_WINDOW) * 8 > o.size
+        if not (far or force and displaced(o, 0)):
+            return
+        permute_rows_in_place(self.state.particle_arrays() + self._step.particle_arrays(), o)
+        sm.numbered_as_frame()
+
     def _rates_for_step(self) -> Rates:
         """Rates the integrator's opening kick and the time step use."""
         if self._step is None:
@@ -259,6 +302,9 @@ class Simulation:
             self.state = saved
             self._set_step_rates(None)
             raise
+        del saved  # (the step succeeded; the reordering below writes into the state's arrays)
+        if self.keep_cell_order:
+            self._reorder()
         return float(dt)
 
     @property

@@ -104,6 +104,17 @@ class Smoothing:
             self.__dict__["_pairs"] = cached
         return cached[0], cached[1]
 
+    def particle_arrays(self) -> list[np.ndarray]:
+        """The arrays in particle order (the frame's lists and pairs are not)."""
+        return [self.H, self.y, self.n_tilde, self.omega, self.psi]
+
+    def numbered_as_frame(self) -> None:
+        """Say that the particles are now numbered as the frame's slots (their arrays were
+        put in the frame's order): :attr:`order` becomes the identity. The frame, its lists
+        and slot pairs stay as they are."""
+        self.order = np.arange(self.order.size, dtype=self.order.dtype)
+        self.__dict__.pop("_pairs", None)  # (particle indices of the old numbering)
+
     def gather(self, a: np.ndarray) -> np.ndarray:
         """``a`` (particle order, first axis) in the sorted frame."""
         return take_rows(a, self.order)

@@ -51,6 +51,12 @@ class State:
         arrays instead of writing into them (as the Newtonian integrators do)."""
         return replace(self)
 
+    def particle_arrays(self) -> list[np.ndarray | None]:
+        """The per-particle arrays (first axis: the particle), ``ids`` included, as a
+        reordering of the particles permutes them (``alpha`` may be ``None``)."""
+        return [self.positions, self.velocities, self.masses, self.thermal,
+                self.smoothing_length, self.ids, self.alpha]
+
     def validate(self, domain: Domain, thermal_name: str = "thermal variable") -> None:
         """Raise :class:`StateError` naming the first bad particle and value."""
         validate_arrays(domain, self.positions, self.velocities, self.masses, self.thermal,

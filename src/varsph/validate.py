@@ -138,7 +138,7 @@ def validate_acoustic_wave(mode: str, out: Path) -> Section:
         sim = problems.get("acoustic_wave").build(n=n)
         t_q = 0.25
         sim.run(t_q, snapshots=0, diagnostics_every=10)
-        x0 = sim.reference_positions[:, 0]
+        x0 = sim.reference_positions[sim.ids, 0]  # (by particle id)
         A, c = sim.parameters["amplitude"], 1.0
         v_ex = A * c * np.sin(2 * np.pi * x0) * np.sin(2 * np.pi * c * t_q)
         V = sim.state.masses / sim.rates().density

@@ -83,13 +83,13 @@ def build(p: dict[str, Any]) -> Simulation:
                                  kernel=p["kernel"], reference=p["reference"], gamma=g,
                                  eta=p["eta"], courant=p["courant"],
                                  dissipation=dissipation_from(p))
-    sim.reference_positions = x0  # unperturbed lattice, for mode projections
+    sim.reference_positions = x0  # unperturbed lattice by particle id, for mode projections
     return sim
 
 
 def mode_amplitude(sim: Simulation) -> float:
     """Projection ``(2/N) sum_a xi_a sin(k x0_a)`` of the x displacement onto the wave mode."""
-    x0 = sim.reference_positions
+    x0 = sim.reference_positions[sim.ids]  # (by id: the particles' order may have changed)
     xi = sim.domain.displacement(sim.state.positions, x0)[:, 0]
     return float(2.0 * np.mean(xi * np.sin(2.0 * np.pi * x0[:, 0])))
 

@@ -84,7 +84,7 @@ def build(p: dict[str, Any]) -> Simulation:
     sim = Simulation.from_arrays(pos, vel, m, u, dimension=2, box=[1.0, 1.0], periodic=True,
                                  kernel=p["kernel"], reference=p["reference"], gamma=g, eta=p["eta"],
                                  courant=p["courant"], dissipation=dissipation_from(p))
-    sim.initial_density = rho  # region density of each particle (ids are 0..N-1 in this order)
+    sim.initial_density = rho  # region density by particle id (sim.initial_density[sim.ids])
     return sim
 
 

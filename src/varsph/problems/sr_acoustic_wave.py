@@ -67,7 +67,7 @@ def build(p: dict[str, Any]):
         kernel=p["kernel"], base=p["base"], reference=p["reference"], gamma=p["gamma"],
         eta=p["eta"], courant=p["courant"], dissipation=dissipation_from(p),
         dual_energy=dual_energy_from(p, p["base"]))
-    sim.reference_positions = x0
+    sim.reference_positions = x0  # (by particle id)
     return sim
 
 
