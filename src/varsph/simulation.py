@@ -47,7 +47,8 @@ class Simulation:
     state (``ids`` included) and the rates back in it, so index ``k`` is the particle
     ``ids[k]``; results per particle do not depend on it beyond rounding. Queries (``rates()``,
     snapshots, diagnostics) never change it. Set ``keep_cell_order = False`` to keep the order
-    given; :meth:`sort_particles` sorts now.
+    given; :meth:`sort_particles` sorts now. A ``State`` handed to the constructor belongs to
+    the simulation from then on: keeping the order permutes its arrays in place.
     """
 
     def __init__(self, domain: Domain, formulation: NewtonianFormulation, state: State, *,
