@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from varsph.loops import put_table, scatter_rows, take_rows
+from varsph.loops import displaced, permute_rows_in_place, put_table, scatter_rows, take_rows
 
 
 @pytest.mark.parametrize("with_order", [True, False])
@@ -84,3 +84,28 @@ def test_move_down_equals_a_copy_of_the_source(nt):
         assert np.array_equal(a, want), (n, src, dst, count)
     with pytest.raises(ValueError, match="cannot move"):
         move_down(np.zeros(4, dtype=np.uint32), 1, 2, 1)
+
+
+def test_permute_rows_in_place_permutes_each_array_once():
+    """Every array (float and int, ``(N,)`` and ``(N, m)``) becomes ``a[order]`` in place; an
+    array listed twice is permuted once; ``None`` is skipped; overlapping arrays raise before
+    any is written."""
+    rng = np.random.default_rng(2)
+    n = 1000
+    o = rng.permutation(n)
+    v = rng.random((n, 3))
+    s = rng.random(n)
+    ids = np.arange(n, dtype=np.int64)
+    want = [v[o], s[o], ids[o]]
+    permute_rows_in_place([v, s, None, ids, s, v], o)
+    for got, w in zip([v, s, ids], want, strict=True):
+        assert np.array_equal(got, w)
+    both = rng.random((n, 2))
+    before = both.copy()
+    with pytest.raises(ValueError, match="overlap"):
+        permute_rows_in_place([both, both[:, 0]], o)
+    assert np.array_equal(both, before)
+    with pytest.raises(ValueError, match="rows"):
+        permute_rows_in_place([s[:10]], o)
+    assert displaced(o, 0) == np.count_nonzero(o != np.arange(n))
+    assert displaced(np.arange(n), 0) == 0

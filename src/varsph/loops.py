@@ -303,7 +303,7 @@ def permute_rows_in_place(arrays: list[np.ndarray | None], order: np.ndarray) ->
     listed twice (the same object) is permuted once, ``None`` is skipped, and arrays that
     overlap otherwise raise ``ValueError`` before any is written. Each goes through one
     scratch buffer, allocated before the first is written (so no array is left permuted and
-    another not by a failed allocation); float64 arrays in one parallel compiled pass."""
+    another not by a failed allocation), as :func:`take_rows` gathers."""
     n = order.size
     distinct: list[np.ndarray] = []
     for a in arrays:
@@ -320,11 +320,18 @@ def permute_rows_in_place(arrays: list[np.ndarray | None], order: np.ndarray) ->
     scratch = np.empty(max(a.nbytes for a in distinct), dtype=np.uint8)
     for a in distinct:
         tmp = scratch[:a.nbytes].view(a.dtype).reshape(a.shape)
-        if a.dtype == np.float64 and a.ndim <= 2:
-            _permute_rows(a.reshape(n, -1), order, tmp.reshape(n, -1), False)
-        else:
-            np.take(a, order, axis=0, out=tmp)
+        _take_into(a, order, tmp)
         a[...] = tmp
+
+
+def _take_into(a: np.ndarray, order: np.ndarray, out: np.ndarray) -> None:
+    """``out[...] = a[order]`` along the first axis (``out`` contiguous, ``a``'s dtype,
+    ``order.size`` rows): a float64 ``a``, ``(N,)`` or ``(N, m)``, in one parallel compiled
+    pass, other dtypes through numpy."""
+    if a.dtype == np.float64 and a.ndim <= 2 and a.shape[0] and order.size:
+        _permute_rows(a.reshape(a.shape[0], -1), order, out.reshape(order.size, -1), False)
+    else:
+        np.take(a, order, axis=0, out=out)
 
 
 def take_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
@@ -332,10 +339,8 @@ def take_rows(a: np.ndarray, order: np.ndarray) -> np.ndarray:
     or ``(N, m)``, in one parallel compiled pass; other dtypes through numpy). ``order`` holds
     indices in ``range(N)`` (not checked in the compiled pass)."""
     a = np.asarray(a)
-    if a.dtype != np.float64 or a.ndim > 2 or a.shape[0] == 0 or order.size == 0:
-        return np.ascontiguousarray(np.take(a, order, axis=0))
-    out = np.empty((order.size,) + a.shape[1:])
-    _permute_rows(a.reshape(a.shape[0], -1), order, out.reshape(order.size, -1), False)
+    out = np.empty((order.size,) + a.shape[1:], dtype=a.dtype)
+    _take_into(a, order, out)
     return out
 
 

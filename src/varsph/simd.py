@@ -389,7 +389,7 @@ def wide_vectors(term):
     :data:`WIDE_GATHER_TUNING` instead of :data:`GATHER_TUNING`: for a term with much
     arithmetic per neighbour, where 8 lanes of AVX-512 beat the 4 of 256-bit vectors (the
     force pass on AMD Zen 4: docs/engine.md). Returns ``term``."""
-    term.__dict__["_wide_vectors"] = True
+    term._wide_vectors = True
     return term
 
 

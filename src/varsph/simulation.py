@@ -209,8 +209,10 @@ class Simulation:
         scratch array, peak memory), so arrays shared stay shared."""
         sm = self._step.smoothing
         o = sm.order
-        far = displaced(o, _REORDER_WINDOW) * 8 > o.size
-        if not (far or force and displaced(o, 0)):
+        if force:
+            if not displaced(o, 0):  # (already in the frame's order)
+                return
+        elif displaced(o, _REORDER_WINDOW) * 8 <= o.size:  # (at most 1/8 of them out of it)
             return
         permute_rows_in_place(self.state.particle_arrays() + self._step.particle_arrays(), o)
         sm.numbered_as_frame()
