@@ -1,5 +1,6 @@
 """The sorted-frame helpers of the gather passes (``loops.put_table``, ``take_rows``,
-``scatter_rows``) against numpy indexing, including the edge cases."""
+``scatter_rows``) against numpy indexing, including the edge cases, and how the passes share
+their work between threads (``fetch_add``, ``block_size``)."""
 
 from __future__ import annotations
 
@@ -109,3 +110,60 @@ def test_permute_rows_in_place_permutes_each_array_once():
         permute_rows_in_place([s[:10]], o)
     assert displaced(o, 0) == np.count_nonzero(o != np.arange(n))
     assert displaced(np.arange(n), 0) == 0
+
+
+def test_threads_take_the_blocks_of_a_pass_each_once():
+    """``fetch_add`` hands out each block number once to threads that race for them (each
+    thread counts what it took: the counts add up to the blocks, every block is done once),
+    ``block_size`` splits a pass as documented, and the kernel sums of a gather
+    pass over many blocks on 2 threads equal those on 1 bit for bit (each slot's sum is the
+    same code on whichever thread takes its block)."""
+    import numba as nb
+
+    from varsph import loops
+    from varsph.domain import Domain
+    from varsph.neighbours import NeighbourLists, spatial_order
+    from varsph.smoothing import list_sums
+    from varsph.threads import n_threads, set_threads
+
+    @nb.njit(parallel=True)
+    def take_all(nblk, nt):
+        nxt = np.zeros(1, dtype=np.int64)
+        done = np.zeros(nblk, dtype=np.int64)
+        took = np.zeros(nt, dtype=np.int64)
+        for th in nb.prange(nt):
+            b = loops.fetch_add(nxt, 1)
+            while b < nblk:
+                done[b] += 1
+                took[th] += 1
+                b = loops.fetch_add(nxt, 1)
+        return done, took
+
+    for nt in (1, 2, 4):
+        done, took = take_all(100000, nt)
+        assert np.all(done == 1) and took.sum() == 100000
+    assert loops.block_size(1000, 1) == 1000 and loops.block_size(0, 1) == 1
+    assert loops.block_size(1000, 2) == 256
+    assert loops.block_size(10**6, 2) == -(-10**6 // (2 * loops.BLOCKS_PER_THREAD))
+
+    if nb.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 threads")
+    rng = np.random.default_rng(5)
+    n = 20000  # (40 blocks of 500 slots on 2 threads)
+    dom = Domain(3, box=[1.0] * 3, periodic=True)
+    x = rng.random((n, 3))
+    H = rng.uniform(0.8, 1.2, n) * 2.4 * n ** (-1.0 / 3.0)
+    o = spatial_order(dom, x, float(H.max()))
+    x, H = np.ascontiguousarray(x[o]), np.ascontiguousarray(H[o])
+    lists = NeighbourLists.build(dom, x, H)
+    z = rng.uniform(1.0, 2.0, n)
+    old = n_threads()
+    try:
+        sums = []
+        for t in (1, 2):
+            set_threads(t)
+            sums.append(list_sums(lists, H, z, None, 0, 3))
+    finally:
+        set_threads(old)
+    assert sums[0].shape == (n, 2) and np.all(sums[0][:, 0] > 0)
+    assert np.array_equal(sums[0], sums[1])

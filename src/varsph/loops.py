@@ -22,6 +22,7 @@ import numba as nb
 import numpy as np
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from .domain import min_image, nearest_image
@@ -129,6 +130,38 @@ sums over neighbours (the order of additions changes, not their terms; no flag a
 values, so non-finite results still reach the checks)."""
 
 
+BLOCKS_PER_THREAD = 16
+"""Blocks per thread of a gather pass: the threads take the next block as they finish one, so
+that a thread slowed by the machine (a descheduled or slower core) takes fewer (with equal
+static shares, a pass waits for the slowest)."""
+
+
+@nb.njit(inline="always")
+def block_size(n, nt):
+    """Slots per block of a gather pass over ``n`` slots on ``nt`` threads (one block for one
+    thread; else ``BLOCKS_PER_THREAD`` per thread, at least 256 slots)."""
+    if nt <= 1:
+        return max(n, 1)
+    return max(256, (n + BLOCKS_PER_THREAD * nt - 1) // (BLOCKS_PER_THREAD * nt))
+
+
+@intrinsic
+def fetch_add(typingctx, counter, value):
+    """``counter[0] += value`` atomically, returning the value before (an int64 array's first
+    entry; for threads of a pass that share out work)."""
+    if counter != types.int64[::1] or not isinstance(value, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, signature.args[0], ary,
+                                       [context.get_constant(types.intp, 0)])
+        v = context.cast(builder, args[1], signature.args[1], types.int64)
+        return builder.atomic_rmw("add", ptr, v, "monotonic")
+
+    return types.int64(counter, value), codegen
+
+
 @nb.njit(inline="always")
 def _list_sum(term, acc, s, off, nbr, pos, length, inv_length, image, props, par, kid, d, opt):
     """``acc`` plus ``term`` over slot ``s``'s list; ``image`` (a constant of the caller, so
@@ -196,11 +229,16 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, wrap, props, par,
     n = off.size - 1
     # (through the prange also for one thread: prange code has numba's numpy error model, and
     # outside it a division's zero-divisor check keeps the neighbour loop from vectorising)
-    chunk = (n + nt - 1) // nt
-    for th in nb.prange(nt):
+    size = block_size(n, nt)
+    nblk = (n + size - 1) // size
+    nxt = np.zeros(1, dtype=np.int64)
+    for _th in nb.prange(nt):
         tune_gathers(term)
-        _gather_slots(term, zero, th * chunk, min(n, (th + 1) * chunk), off, nbr, pos, length,
-                      inv_length, wrap, props, par, kid, d, opt, out, active)
+        b = fetch_add(nxt, 1)
+        while b < nblk:
+            _gather_slots(term, zero, b * size, min(n, (b + 1) * size), off, nbr, pos, length,
+                          inv_length, wrap, props, par, kid, d, opt, out, active)
+            b = fetch_add(nxt, 1)
 
 
 @intrinsic
