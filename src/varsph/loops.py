@@ -222,9 +222,10 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, wrap, props, par,
     use it only as an index.
 
     Each slot's sum is computed by one thread and written once: no races and no per-thread
-    accumulators (results differ between thread counts at rounding level). A pair's contribution
-    is computed from both sides; a term antisymmetric in ``(s, t)`` conserves the summed quantity
-    to rounding.
+    accumulators. The slots go in blocks (:func:`block_size`) that the ``nt`` threads take in
+    turn (:func:`fetch_add`); a slot's sum is the same code on whichever thread takes it, so
+    the results do not depend on the thread count. A pair's contribution is computed from both
+    sides; a term antisymmetric in ``(s, t)`` conserves the summed quantity to rounding.
     """
     n = off.size - 1
     # (through the prange also for one thread: prange code has numba's numpy error model, and
