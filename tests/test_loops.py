@@ -114,7 +114,7 @@ def test_permute_rows_in_place_permutes_each_array_once():
 
 def test_threads_take_the_blocks_of_a_pass_each_once():
     """``fetch_add`` hands out each block number once to threads that race for them (each
-    thread counts what it took: the counts add up to the blocks, every block is done once),
+    thread marks the blocks it took in its own row: every block is marked once in all),
     ``block_size`` splits a pass as documented, and the kernel sums of a gather
     pass over many blocks on 2 threads equal those on 1 bit for bit (each slot's sum is the
     same code on whichever thread takes its block)."""
@@ -129,19 +129,17 @@ def test_threads_take_the_blocks_of_a_pass_each_once():
     @nb.njit(parallel=True)
     def take_all(nblk, nt):
         nxt = np.zeros(1, dtype=np.int64)
-        done = np.zeros(nblk, dtype=np.int64)
-        took = np.zeros(nt, dtype=np.int64)
+        took = np.zeros((nt, nblk), dtype=np.uint8)  # (a row per thread: no races here)
         for th in nb.prange(nt):
             b = loops.fetch_add(nxt, 1)
             while b < nblk:
-                done[b] += 1
-                took[th] += 1
+                took[th, b] += 1
                 b = loops.fetch_add(nxt, 1)
-        return done, took
+        return took
 
     for nt in (1, 2, 4):
-        done, took = take_all(100000, nt)
-        assert np.all(done == 1) and took.sum() == 100000
+        took = take_all(100000, nt)
+        assert np.all(took.sum(axis=0) == 1)  # (each block taken once, by one thread)
     assert loops.block_size(1000, 1) == 1000 and loops.block_size(0, 1) == 1
     assert loops.block_size(1000, 2) == 256
     assert loops.block_size(10**6, 2) == -(-10**6 // (2 * loops.BLOCKS_PER_THREAD))

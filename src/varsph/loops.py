@@ -232,6 +232,8 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, wrap, props, par,
     # outside it a division's zero-divisor check keeps the neighbour loop from vectorising)
     size = block_size(n, nt)
     nblk = (n + size - 1) // size
+    # (the next block; read only through fetch_add inside the loop: numba does not see the
+    # intrinsic's writes, and a plain read after the loop gave the initial 0)
     nxt = np.zeros(1, dtype=np.int64)
     for _th in nb.prange(nt):
         tune_gathers(term)
