@@ -122,7 +122,7 @@ def main(argv=None) -> int:
                 tp.append(_timed(run_p)[0])
         rec = {"n": N, "threads": args.threads, "varsph_s": float(np.median(tv)),
                "varsph_min_s": float(np.min(tv)), "varsph_updates_per_s": N / float(np.median(tv)),
-               "neighbours_per_particle": 2.0 * rates.smoothing.lists.n_pairs / N}
+               "neighbours_per_particle": 2.0 * rates.smoothing.n_pairs / N}
         line = (f"{N:>8} {rec['varsph_s']:>10.4f} {rec['varsph_updates_per_s']:>9.2e}")
         if have_pysph:
             rec.update(pysph_s=float(np.median(tp)), pysph_min_s=float(np.min(tp)),

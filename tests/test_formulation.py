@@ -203,3 +203,39 @@ def test_kernel_sums_with_one_weight_array_equal_two(derivatives, with_active):
     if active is not None:
         assert (one[~active] == 7.0).all()
     assert np.abs(one[rows, 0]).min() > 0.0
+
+
+@pytest.mark.parametrize("reference", ["mass", "entropy"])
+@pytest.mark.parametrize("d", [1, 3])
+def test_search_lists_kept_give_the_rates_of_compacted_lists(reference, d, monkeypatch):
+    """Below ``smoothing._COMPACT_ABOVE`` particles the H solve's lists keep the candidates of
+    the search radius (``lists_wider``): they hold more entries than the pairs within
+    ``max(H_a, H_b)``, the step's rates (acceleration, du/dt, density, H, signal speed, with
+    viscosity and conduction) equal those over the compacted lists to rounding, and the pair
+    list ``si``, ``sj`` and ``n_pairs`` are exactly the pairs within ``max(H_a, H_b)``."""
+    from varsph import smoothing
+
+    sim = random_set(d, reference, n=300, dissipation=True)
+    s = sim.state
+    out = {}
+    for above in (10**9, 0):  # (kept; compacted)
+        monkeypatch.setattr(smoothing, "_COMPACT_ABOVE", above)
+        r = sim.formulation.evaluate(sim.domain, s.positions, s.velocities, s.masses, s.thermal,
+                                     s.smoothing_length, alpha=s.alpha)
+        sig = sim.formulation.signal_speed(sim.domain, s.positions, s.velocities, r)
+        out[above] = (r, sig)
+    (wide, sig_w), (exact, sig_e) = out[10**9], out[0]
+    assert wide.smoothing.lists_wider and not exact.smoothing.lists_wider
+    assert wide.smoothing.lists.nbr.size > exact.smoothing.lists.nbr.size
+    for a, b in ((wide.acceleration, exact.acceleration), (wide.du_dt, exact.du_dt),
+                 (wide.density, exact.density), (wide.smoothing_length, exact.smoothing_length),
+                 (sig_w, sig_e)):
+        assert np.abs(a - b).max() <= 1e-13 * np.abs(b).max()
+    sm = wide.smoothing
+    x, H = s.positions, sm.H
+    i, j = np.triu_indices(x.shape[0], 1)
+    dx = x[i] - x[j]  # (open boundaries)
+    inside = (dx**2).sum(axis=1) < np.maximum(H[i], H[j]) ** 2
+    expect = set(zip(i[inside].tolist(), j[inside].tolist(), strict=True))
+    assert set(zip(sm.pi.tolist(), sm.pj.tolist(), strict=True)) == expect
+    assert sm.n_pairs == exact.smoothing.n_pairs == len(expect)

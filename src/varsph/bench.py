@@ -172,7 +172,7 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
             acc["other"] = max(0.0, dt - sum(acc.values()))
             phases[t].append(acc)
     rss = _peak_rss_bytes()
-    pairs = sim._rates_for_step().smoothing.lists.n_pairs
+    pairs = sim._rates_for_step().smoothing.n_pairs
     records = []
     for t in threads:
         med = float(np.median(times[t]))

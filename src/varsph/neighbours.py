@@ -1052,6 +1052,14 @@ class NeighbourLists:
             nbr = nbr[:m]
         self.nbr = nbr
 
+    def within(self, radius: np.ndarray) -> NeighbourLists:
+        """A copy holding the neighbours within ``max(R_s, R_t)`` for the ``(N,)`` radii
+        ``radius`` (slots' order; these lists unchanged)."""
+        off, nbr = compact_csr(self.off, self.nbr[:int(self.off[-1])].copy(), self.pos,
+                               self.length, self.inv_length, radius)
+        return NeighbourLists(off=off, nbr=nbr[:int(off[-1])], pos=self.pos,
+                              length=self.length, inv_length=self.inv_length, wrap=self.wrap)
+
     def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """``(si, sj)``: each pair once (int32, ``si < sj``)."""
         return pairs_from_csr(self.off, self.nbr)

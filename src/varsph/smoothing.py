@@ -19,6 +19,7 @@ from functools import cache
 import numba as nb
 import numpy as np
 
+from . import memory
 from .domain import Domain
 from .errors import ConvergenceError, StateError
 from .kernels import NORM, kernel_all, w_qdw
@@ -33,9 +34,11 @@ class Smoothing:
 
     The passes work in a *sorted frame*: slot ``s`` is particle ``order[s]`` (cell order, so that
     the loops read spatially local memory). ``lists`` holds the neighbour lists of that frame
-    (the pairs within ``max(H_i, H_j)``; ``None`` for sums over an explicit pair list). The pair
-    list ``si``, ``sj`` (slots, each pair once) is made from them on first access for the code
-    that loops over pairs; ``pi``, ``pj`` give the same pairs as particle indices.
+    (every pair within ``max(H_i, H_j)``, and with ``lists_wider`` also candidates beyond it,
+    whose terms in the passes are exact zeros; ``None`` for sums over an explicit pair list).
+    The pair list ``si``, ``sj`` (slots, each pair within ``max(H_i, H_j)`` once) is made from
+    them on first access for the code that loops over pairs; ``pi``, ``pj`` give the same
+    pairs as particle indices.
     """
 
     H: np.ndarray
@@ -53,6 +56,9 @@ class Smoothing:
     iterations: int = 0
     """Newton/bisection iterations of the last solve."""
     lists: NeighbourLists | None = field(default=None, repr=False)
+    lists_wider: bool = field(default=False, repr=False)
+    """Whether ``lists`` also hold candidates beyond ``max(H_i, H_j)`` (the H solve's search
+    radius, :data:`_COMPACT_ABOVE`)."""
     slot_pairs: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     """``(si, sj)`` once built (or given)."""
 
@@ -68,8 +74,19 @@ class Smoothing:
 
     def _slots(self) -> tuple[np.ndarray, np.ndarray]:
         if self.slot_pairs is None:
-            self.slot_pairs = self.neighbour_lists().pairs()
+            self.slot_pairs = self._exact_lists().pairs()
         return self.slot_pairs
+
+    def _exact_lists(self) -> NeighbourLists:
+        """The lists of the pairs within ``max(H_i, H_j)`` (a compacted copy where ``lists``
+        hold more)."""
+        lists = self.neighbour_lists()
+        return lists.within(self.gather(self.H)) if self.lists_wider else lists
+
+    @property
+    def n_pairs(self) -> int:
+        """The number of pairs within ``max(H_i, H_j)`` (each once)."""
+        return self._exact_lists().n_pairs if self.slot_pairs is None else self.slot_pairs[0].size
 
     def release_lists(self, domain: Domain) -> None:
         """Free the neighbour lists (their memory); :meth:`neighbour_lists` rebuilds them."""
@@ -84,6 +101,7 @@ class Smoothing:
         if self.lists is None and "_released" in self.__dict__:
             domain, pos = self.__dict__.pop("_released")
             self.lists = NeighbourLists.build(domain, pos, self.gather(self.H))
+            self.lists_wider = False
         return self.lists
 
     @property
@@ -238,6 +256,14 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     _finish_sums(out, props, act, float(NORM[kernel_id, d - 1]), W0, dW0, int(d), nw, same)
     return out
 
+
+_COMPACT_ABOVE = memory._TRIM_ABOVE
+"""Systems of at least this many particles have the H solve's lists compacted to the pairs
+within ``max(H_i, H_j)`` before the passes that follow (the lists' memory sets the peak of a
+step there); smaller ones keep the candidates of the search radius, whose terms are exact
+zeros: those cost less in the passes than the compaction (full steps at 1e5, one process
+taking turns, 16 turns: 0.1882 against 0.2074 s on one thread, 0.1213 against 0.1412 s on
+two; in another 16 turns 0.2015 against 0.2145 s and 0.1646 against 0.1745 s)."""
 
 _SEARCH = 1.05
 """Search radius of the H solve's candidate lists, in units of the current ``H`` (the guess,
@@ -394,19 +420,22 @@ def solve_smoothing_length(
             f"smoothing length of particle {order[i]} did not converge after {total_iter} iterations: "
             f"H={H[i]!r}, bracket=[{lo[i]!r}, {hi[i]!r}], tolerance {tol:g}"
         )
-    # The lists keep the pairs within max(H_i, H_j) at the final H (the candidates beyond add
-    # exact zeros to every sum); then the closing pass over them: the grad-h sums with both
-    # weights.
-    lists.compact(domain, H)
+    # The lists hold every pair within max(H_i, H_j) at the final H, and the candidates beyond
+    # add exact zeros to every sum; large systems keep only those pairs (_COMPACT_ABOVE). Then
+    # the closing pass over them: the grad-h sums with both weights.
+    wider = n < _COMPACT_ABOVE
+    if not wider:
+        lists.compact(domain, H)
     S = list_sums(lists, H, zs, xs, kernel_id, d)
     return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, total_iter, False, order, lists,
-                      xs is zs)
+                      xs is zs, wider)
 
 
-def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None, same=False):
+def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None, same=False,
+               wider=False):
     """The :class:`Smoothing` of sums in the sorted frame ``order`` (arrays back in particle
     order). ``same``: the two weights were one array, so ``n_tilde`` equals ``y`` (scattered
-    once)."""
+    once); ``wider``: the lists hold candidates beyond ``max(H_i, H_j)``."""
     n_tilde, y = S[:, 0], S[:, 1]
     if fixed:  # (constants: made in particle order, not scattered)
         omega, psi = np.ones_like(H), np.zeros_like(H)
@@ -414,7 +443,7 @@ def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None, same=F
         omega = 1.0 + H / (d * n_tilde) * dS[:, 0]
         psi = H / (d * n_tilde * omega) * dS[:, 1]
     sm = Smoothing(H=H, y=y, n_tilde=n_tilde, omega=omega, psi=psi, order=order,
-                   iterations=iterations, lists=lists,
+                   iterations=iterations, lists=lists, lists_wider=wider,
                    slot_pairs=None if si is None else (si, sj))
     for name in ("H", "y") + (() if same else ("n_tilde",)) + (() if fixed else ("omega", "psi")):
         setattr(sm, name, sm.scatter(getattr(sm, name)))
@@ -433,7 +462,8 @@ def resum(sm: Smoothing, x: np.ndarray, z: np.ndarray, kernel_id: int, d: int,
     H = sm.gather(sm.H)
     xs, zs = _sorted_weights(x, z, o)
     S = list_sums(lists, H, zs, xs, kernel_id, d, derivatives=not fixed)
-    return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, 0, fixed, o, lists, xs is zs)
+    return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, 0, fixed, o, lists, xs is zs,
+                      sm.lists_wider)
 
 
 def fixed_smoothing(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.ndarray,
