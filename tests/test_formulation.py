@@ -239,3 +239,44 @@ def test_search_lists_kept_give_the_rates_of_compacted_lists(reference, d, monke
     expect = set(zip(i[inside].tolist(), j[inside].tolist(), strict=True))
     assert set(zip(sm.pi.tolist(), sm.pj.tolist(), strict=True)) == expect
     assert sm.n_pairs == exact.smoothing.n_pairs == len(expect)
+
+
+@pytest.mark.parametrize("guess", ["perturbed", "solved"])
+@pytest.mark.parametrize("reference", ["mass", "energy"])
+@pytest.mark.parametrize("d", [1, 3])
+def test_h_solve_sums_are_those_at_the_returned_H(reference, d, guess, monkeypatch):
+    """Slots whose last Newton correction is at rounding level keep the ``H`` of their last
+    sums and skip the closing pass (``smoothing._CLOSED``): the solve's ``y``, ``n_tilde``,
+    ``Omega`` and ``psi`` are still exactly the sums at the ``H`` it returns (a pass over all
+    slots, same lists: bit for bit), for one weight array (mass) and two (energy), and the
+    constraint holds to rounding. From a perturbed guess the closing pass runs over fewer than
+    all slots; from the solved ``H`` it does not run."""
+    from varsph import smoothing
+
+    sim = random_set(d, reference, n=300)
+    s, f = sim.state, sim.formulation
+    x, z = f.weights(s.masses, s.thermal, sim.internal_energy)
+    H0 = f.smooth(sim.domain, s.positions, x, z, s.smoothing_length).H
+    rng = np.random.default_rng(5)
+    start = H0 * (1.0 + 1e-4 * rng.uniform(-1.0, 1.0, H0.size)) if guess == "perturbed" else H0
+    calls = []
+    real = smoothing.list_sums
+
+    def counting(lists, H, *args, active=None, **kw):
+        calls.append(H.size if active is None else int(np.count_nonzero(active)))
+        return real(lists, H, *args, active=active, **kw)
+
+    monkeypatch.setattr(smoothing, "list_sums", counting)
+    sm = smoothing.solve_smoothing_length(sim.domain, s.positions, x, z, start, f.kernel.id,
+                                          f.eta, tol=f.h_tolerance)
+    monkeypatch.setattr(smoothing, "list_sums", real)
+    again = smoothing.resum(sm, x, z, f.kernel.id, d)
+    for name in ("y", "n_tilde", "omega", "psi"):
+        assert np.array_equal(getattr(sm, name), getattr(again, name)), name
+    assert constraint_residual(sm.H, sm.n_tilde, z, f.eta, d).max() <= 1e-13
+    assert np.abs(sm.H / H0 - 1.0).max() <= 1e-13
+    if guess == "perturbed":
+        assert sm.iterations >= 3 and len(calls) == sm.iterations + 1
+        assert 0 < calls[-1] < 0.5 * H0.size  # (the closing pass: most slots closed)
+    else:
+        assert len(calls) == sm.iterations  # (every slot closed: no closing pass)

@@ -304,8 +304,14 @@ def constraint_residual(H: np.ndarray, n_tilde: np.ndarray, z: np.ndarray, eta: 
     return np.abs(H**d * n_tilde - target) / target
 
 
+_CLOSED = 1e-14
+"""A converged slot whose last Newton correction is below this relative size keeps the ``H``
+its sums were taken at (a change at rounding level, and the constraint met to ``d`` times
+it): those sums are then its final grad-h sums, and the closing pass skips it."""
+
+
 @nb.njit(cache=True, parallel=True, error_model="numpy")
-def _newton_step(H, sums, target, lo, hi, R, active, stuck, tol, d):
+def _newton_step(H, sums, target, lo, hi, R, active, stuck, closed, tol, d):
     """One safeguarded Newton step on ``f(H) = H**d n(H) - eta**d z`` (SPEC §3.2) for the
     ``active`` slots (sums of :func:`list_sums`: ``n`` and ``dn/dH``), in place; returns
     whether any slot is still active.
@@ -315,7 +321,9 @@ def _newton_step(H, sums, target, lo, hi, R, active, stuck, tol, d):
     beyond the search radius ``R`` marks the slot ``stuck``. Converged: the residual and the
     Newton step are both below ``tol``; the (quadratically smaller) Newton correction is then
     still applied, which makes the final ``H`` independent of the starting guess to rounding
-    (time reversibility).
+    (time reversibility), unless it is below ``_CLOSED`` relative (or the step was a
+    bisection): then ``H`` stays where the sums were taken, and the slot is marked
+    ``closed`` (its sums are the final ones).
     """
     more = 0
     for s in nb.prange(H.size):
@@ -336,8 +344,11 @@ def _newton_step(H, sums, target, lo, hi, R, active, stuck, tol, d):
         # points beyond the search radius cannot be evaluated with these lists
         st = Hn >= R[s] and f <= 0
         Hn = min(Hn, R[s])
-        conv = abs(Hn - Ha) / Ha < tol and abs(f) < tol * target[s] and not st
-        H[s] = Ha if conv and bad else Hn
+        step = abs(Hn - Ha) / Ha
+        conv = step < tol and abs(f) < tol * target[s] and not st
+        keep = conv and (bad or step < _CLOSED)
+        H[s] = Ha if keep else Hn
+        closed[s] = keep
         stuck[s] = st
         active[s] = not (conv or st)
         more += active[s]
@@ -394,14 +405,16 @@ def solve_smoothing_length(
     hi = np.full(n, np.inf)
     active = np.ones(n, dtype=bool)
     total_iter = 0
-    sums = np.zeros((n, 2))
+    # (all four grad-h sums in each pass: a slot that closes keeps those of its last pass)
+    S = np.zeros((n, 4))
+    closed = np.zeros(n, dtype=bool)
     for _rebuild in range(60):
         lists = NeighbourLists.build(domain, pos, R, cells if _rebuild == 0 else None)
         stuck = np.zeros(n, dtype=bool)
         for _it in range(max_iter):
             total_iter += 1
-            list_sums(lists, H, zs, None, kernel_id, d, active=active, out=sums)
-            if not _newton_step(H, sums, target, lo, hi, R, active, stuck, tol, d):
+            list_sums(lists, H, zs, xs, kernel_id, d, active=active, out=S)
+            if not _newton_step(H, S, target, lo, hi, R, active, stuck, closed, tol, d):
                 break
         if not stuck.any():
             break
@@ -422,11 +435,12 @@ def solve_smoothing_length(
         )
     # The lists hold every pair within max(H_i, H_j) at the final H, and the candidates beyond
     # add exact zeros to every sum; large systems keep only those pairs (_COMPACT_ABOVE). Then
-    # the closing pass over them: the grad-h sums with both weights.
+    # the closing pass over them, for the slots whose H moved after their last sums.
     wider = n < _COMPACT_ABOVE
     if not wider:
         lists.compact(domain, H)
-    S = list_sums(lists, H, zs, xs, kernel_id, d)
+    if not closed.all():
+        list_sums(lists, H, zs, xs, kernel_id, d, active=~closed, out=S)
     return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, total_iter, False, order, lists,
                       xs is zs, wider)
 
