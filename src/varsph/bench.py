@@ -17,6 +17,11 @@ pair search and neighbour lists; ``smoothing``: the kernel sums of the H solve a
 ``force``: the force pass; ``timestep``: the signal-speed pass) for the duration of the
 benchmark; ``other`` is the rest of the step (EOS, integrator, numpy work). ``pairs`` counts the
 pairs within ``max(H_a, H_b)`` (each once; the gather passes visit each from both sides).
+
+``steal_fraction`` is the share of the machine's CPU time (all CPUs, idle included, as ``top``'s
+``st``) that a virtual machine's host took for other work while the steps of that size ran
+(Linux ``/proc/stat``; ``None`` where it cannot be read). Where it is more than a few percent,
+the host's load, not the code, sets the ratio between thread counts.
 """
 
 from __future__ import annotations
@@ -40,6 +45,28 @@ from .problems import lattice
 
 PHASES = ("neighbours", "smoothing", "force", "timestep", "other")
 """Phase names of a record's ``phases`` (seconds per step, medians over the timed steps)."""
+
+
+def _cpu_jiffies() -> tuple[int, int] | None:
+    """``(steal, total)`` CPU time of all CPUs so far, in clock ticks (Linux ``/proc/stat``:
+    user, nice, system, idle, iowait, irq, softirq, steal), or ``None``."""
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        ticks = [int(v) for v in fields[1:9]]
+    except (OSError, ValueError):
+        return None
+    if fields[:1] != ["cpu"] or len(ticks) < 8:
+        return None
+    return ticks[7], sum(ticks)
+
+
+def _steal_fraction(before: tuple[int, int] | None, after: tuple[int, int] | None) -> float | None:
+    """The share of CPU time stolen between two :func:`_cpu_jiffies` readings (``None`` if
+    either is missing or no tick passed)."""
+    if before is None or after is None or after[1] <= before[1]:
+        return None
+    return max(0, after[0] - before[0]) / (after[1] - before[1])
 
 
 def _peak_rss_bytes() -> int:
@@ -160,6 +187,7 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
         t0 = time.perf_counter()
     times: dict[int, list[float]] = {t: [] for t in threads}
     phases: dict[int, list[dict[str, float]]] = {t: [] for t in threads}
+    cpu0 = _cpu_jiffies()
     for _ in range(repeats):
         for t in threads:
             set_threads(t)
@@ -171,6 +199,7 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
             times[t].append(dt)
             acc["other"] = max(0.0, dt - sum(acc.values()))
             phases[t].append(acc)
+    steal = _steal_fraction(cpu0, _cpu_jiffies())
     rss = _peak_rss_bytes()
     pairs = sim._rates_for_step().smoothing.n_pairs
     records = []
@@ -194,6 +223,7 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
             "peak_rss_bytes": rss,
             "peak_rss_bytes_per_particle": rss / N,
             "setup_and_first_step_s": setup[t],
+            "steal_fraction": steal,
             "phases": {p: float(np.median([ph.get(p, 0.0) for ph in phases[t]])) for p in PHASES},
             "versions": _versions(),
         })
@@ -243,7 +273,7 @@ def run_bench(sizes: list[int], threads: list[int], repeats: int = 5,
     starts = start_times() if compile_times else None
     say = (lambda *a, **k: None) if quiet else print
     say(f"{'N':>9} {'thr':>3} {'med [s]':>8} {'min [s]':>8} {'updates/s':>10} {'pairs/s':>10} "
-        f"{'B/part':>7}  " + " ".join(f"{p:>9}" for p in PHASES))
+        f"{'B/part':>7} {'steal':>5}  " + " ".join(f"{p:>9}" for p in PHASES))
     for n in sizes:
         for r in bench_steps(n, threads, repeats=repeats, mode=mode, shuffle=shuffle):
             t = r["threads"]
@@ -251,9 +281,10 @@ def run_bench(sizes: list[int], threads: list[int], repeats: int = 5,
                 r["start_times"] = starts
             records.append(r)
             ph = " ".join(f"{r['phases'][p]:>9.4f}" for p in PHASES)
+            st = "-" if r["steal_fraction"] is None else f"{100 * r['steal_fraction']:.0f}%"
             say(f"{r['n']:>9} {t:>3} {r['step_median_s']:>8.4f} {r['step_min_s']:>8.4f} "
                 f"{r['particle_updates_per_s']:>10.3e} {r['pairs_per_s']:>10.3e} "
-                f"{r['peak_rss_bytes_per_particle']:>7.0f}  {ph}", flush=True)
+                f"{r['peak_rss_bytes_per_particle']:>7.0f} {st:>5}  {ph}", flush=True)
     if starts is not None:
         say(f"start to first step: first start {starts['first_start_s']:.1f} s (compiling), "
             f"second start {starts['second_start_s']:.1f} s (cached)")
