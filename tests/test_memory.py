@@ -1,4 +1,5 @@
-"""The per-build buffers kept between builds (:func:`varsph.memory.kept_buffer`)."""
+"""The per-build buffers kept between builds (:func:`varsph.memory.kept_buffer`) and the
+pinned heap thresholds (:func:`varsph.memory.pin_heap_thresholds`)."""
 
 from __future__ import annotations
 
@@ -43,3 +44,55 @@ def test_a_kept_buffer_is_reused_only_when_nothing_refers_to_it():
     assert big.base is None and name not in memory._KEPT  # (large systems keep nothing)
     assert len({first, second, third}) == 3
     memory._KEPT.pop(name, None)
+
+
+class _FakeMallopt:
+    """Records ``mallopt(param, value)`` calls; returns 1 (success) like glibc."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[int, int]] = []
+
+    def __call__(self, param: int, value: int) -> int:
+        self.calls.append((param, value))
+        return 1
+
+
+def test_heap_thresholds_are_pinned_once_at_glibc_maxima(monkeypatch):
+    """The first call sets the mmap threshold to 32 MiB and the trim threshold to 64 MiB
+    (glibc's dynamic maxima), later calls do nothing; release_free_memory makes that call."""
+    fake = _FakeMallopt()
+    monkeypatch.setattr(memory, "_mallopt", fake)
+    monkeypatch.setattr(memory, "_pinned", None)
+    for v in memory._USER_SETTINGS + ("GLIBC_TUNABLES",):
+        monkeypatch.delenv(v, raising=False)
+    memory.release_free_memory(10)
+    assert fake.calls == [(memory._M_MMAP_THRESHOLD, 32 << 20),
+                          (memory._M_TRIM_THRESHOLD, 64 << 20)]
+    assert memory.pin_heap_thresholds() is True
+    memory.release_free_memory(10)
+    assert len(fake.calls) == 2
+
+
+def test_heap_thresholds_set_by_the_user_are_left_alone(monkeypatch):
+    """Any of glibc's threshold settings in the environment (or no mallopt at all) leaves the
+    thresholds as they are."""
+    settings = [(v, "1048576") for v in memory._USER_SETTINGS]
+    settings += [("GLIBC_TUNABLES", f"glibc.malloc.{k}=1048576")
+                 for k in ("mmap_threshold", "trim_threshold", "top_pad")]
+    for name, value in settings:
+        for v in memory._USER_SETTINGS + ("GLIBC_TUNABLES",):
+            monkeypatch.delenv(v, raising=False)
+        monkeypatch.setenv(name, value)
+        fake = _FakeMallopt()
+        monkeypatch.setattr(memory, "_mallopt", fake)
+        monkeypatch.setattr(memory, "_pinned", None)
+        assert memory.pin_heap_thresholds() is False and fake.calls == [], name
+    # other tunables do not count as threshold settings
+    monkeypatch.setenv("GLIBC_TUNABLES", "glibc.malloc.arena_max=2")
+    fake = _FakeMallopt()
+    monkeypatch.setattr(memory, "_mallopt", fake)
+    monkeypatch.setattr(memory, "_pinned", None)
+    assert memory.pin_heap_thresholds() is True and len(fake.calls) == 2
+    monkeypatch.setattr(memory, "_mallopt", None)
+    monkeypatch.setattr(memory, "_pinned", None)
+    assert memory.pin_heap_thresholds() is False

@@ -1,4 +1,4 @@
-"""Returning freed memory to the operating system.
+"""Returning freed memory to the operating system, and keeping the pages a step reuses.
 
 A step allocates and frees many particle-sized temporaries. glibc serves arrays below its
 (dynamic) mmap threshold, up to 32 MB, from the heap and keeps the freed heap pages resident, so
@@ -6,11 +6,21 @@ without help the process's resident size at the step's peak includes them: about
 particle at N = 1e6 (measured with ``varsph bench``). :func:`release_free_memory` hands those
 pages back (``malloc_trim``); the formulations call it where the large per-pass buffers are about
 to be allocated (the neighbour lists and the force table).
+
+glibc's thresholds move with what the process frees (an mmap threshold raised to the largest
+mapping freed, up to 32 MB, a trim threshold twice that), so other code's allocations between
+two evaluations can leave them where the heap's top is returned after each evaluation and
+faulted in again by the next: 4200-4700 page faults (17 MB, 9-13 ms of system time) per
+equal-work evaluation at 1e5 taking turns with another code in one process, none alone. The
+first call of :func:`release_free_memory` therefore pins them at glibc's own maxima
+(:func:`pin_heap_thresholds`), unless the user has set them (``MALLOC_MMAP_THRESHOLD_``,
+``MALLOC_TRIM_THRESHOLD_`` or ``GLIBC_TUNABLES``).
 """
 
 from __future__ import annotations
 
 import ctypes
+import os
 import sys
 
 import numpy as np
@@ -35,9 +45,63 @@ def _find_trim():
 _malloc_trim = _find_trim()
 
 
+def _find_mallopt():
+    try:
+        f = getattr(ctypes.CDLL(None), "mallopt", None)  # glibc (and musl, where it does nothing)
+    except (OSError, TypeError):  # pragma: no cover - no handle on this platform (Windows)
+        return None
+    if f is not None:
+        f.argtypes = [ctypes.c_int, ctypes.c_int]
+        f.restype = ctypes.c_int
+    return f
+
+
+_mallopt = _find_mallopt() if _malloc_trim is not None else None  # (glibc only)
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+"""``mallopt`` parameters (glibc's ``malloc.h``)."""
+
+MMAP_THRESHOLD = 32 << 20
+"""Pinned mmap threshold [bytes]: glibc's largest dynamic one on 64-bit systems
+(``DEFAULT_MMAP_THRESHOLD_MAX``). Arrays of this size or more get their own mapping,
+returned when freed (at N = 1e6: the neighbour lists' buffer and the force table)."""
+
+TRIM_THRESHOLD = 2 * MMAP_THRESHOLD
+"""Pinned trim threshold [bytes]: free memory at the heap's top beyond this is returned
+when an array is freed (glibc's dynamic rule: twice the mmap threshold). ``malloc_trim``
+(:func:`release_free_memory`) still returns all of it for large systems."""
+
+_USER_SETTINGS = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_PAD_")
+_pinned: bool | None = None
+"""Outcome of :func:`pin_heap_thresholds` (``None``: not tried yet)."""
+
+
+def pin_heap_thresholds() -> bool:
+    """Fix glibc's mmap and trim thresholds at :data:`MMAP_THRESHOLD` and
+    :data:`TRIM_THRESHOLD`, the values its dynamic rule reaches once a 32 MB array is freed, so
+    that the heap pages an evaluation frees stay resident for the next, whatever other code
+    allocates in between. Process-wide, done once; left alone where the user has set the
+    thresholds (the environment variables ``MALLOC_MMAP_THRESHOLD_``,
+    ``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_TOP_PAD_``, or ``GLIBC_TUNABLES`` naming
+    ``glibc.malloc``'s ``mmap_threshold``, ``trim_threshold`` or ``top_pad``) and on other C
+    libraries. Returns whether the thresholds are pinned."""
+    global _pinned
+    if _pinned is None:
+        tunables = os.environ.get("GLIBC_TUNABLES", "")
+        user = (any(v in os.environ for v in _USER_SETTINGS)
+                or any(f"glibc.malloc.{k}" in tunables
+                       for k in ("mmap_threshold", "trim_threshold", "top_pad")))
+        _pinned = (_mallopt is not None and not user
+                   and bool(_mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD))
+                   and bool(_mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)))
+    return _pinned
+
+
 def release_free_memory(n_particles: int) -> None:
     """Return the C heap's free pages to the OS (glibc's ``malloc_trim``; a no-op on other C
-    libraries and for systems of fewer than ``_TRIM_ABOVE`` particles). Changes no data."""
+    libraries and for systems of fewer than ``_TRIM_ABOVE`` particles). The first call pins
+    the heap's thresholds (:func:`pin_heap_thresholds`). Changes no data."""
+    pin_heap_thresholds()
     if _malloc_trim is not None and n_particles >= _TRIM_ABOVE:
         _malloc_trim(0)
 
