@@ -10,7 +10,7 @@ to be allocated (the neighbour lists and the force table).
 glibc's thresholds move with what the process frees (an mmap threshold raised to the largest
 mapping freed, up to 32 MB, a trim threshold twice that), so other code's allocations between
 two evaluations can leave them where the heap's top is returned after each evaluation and
-faulted in again by the next: 4200-4700 page faults (17 MB, 9-13 ms of system time) per
+faulted in again by the next: 4200-4800 page faults (17-19 MB, 8-16 ms of system time) per
 equal-work evaluation at 1e5 taking turns with another code in one process, none alone. The
 first call of :func:`release_free_memory` therefore pins them at glibc's own maxima
 (:func:`pin_heap_thresholds`), unless the user has set them (``MALLOC_MMAP_THRESHOLD_``,
