@@ -31,32 +31,22 @@ _TRIM_ABOVE = 1 << 18
 N = 1e5, proportional to N) and the page faults of reusing the pages would cost ~1 % a step."""
 
 
-def _find_trim():
+def _c_function(name: str, argtypes: list):
+    """The C library's function ``name`` with ``argtypes`` and an ``int`` result, or ``None``
+    where the process's C library has none."""
     try:
-        f = getattr(ctypes.CDLL(None), "malloc_trim", None)  # glibc only
+        f = getattr(ctypes.CDLL(None), name, None)
     except (OSError, TypeError):  # pragma: no cover - no handle on this platform (Windows)
         return None
     if f is not None:
-        f.argtypes = [ctypes.c_size_t]
+        f.argtypes = argtypes
         f.restype = ctypes.c_int
     return f
 
 
-_malloc_trim = _find_trim()
-
-
-def _find_mallopt():
-    try:
-        f = getattr(ctypes.CDLL(None), "mallopt", None)  # glibc (and musl, where it does nothing)
-    except (OSError, TypeError):  # pragma: no cover - no handle on this platform (Windows)
-        return None
-    if f is not None:
-        f.argtypes = [ctypes.c_int, ctypes.c_int]
-        f.restype = ctypes.c_int
-    return f
-
-
-_mallopt = _find_mallopt() if _malloc_trim is not None else None  # (glibc only)
+_malloc_trim = _c_function("malloc_trim", [ctypes.c_size_t])  # glibc only
+_mallopt = (_c_function("mallopt", [ctypes.c_int, ctypes.c_int])
+            if _malloc_trim is not None else None)  # (glibc only: musl's does nothing)
 
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 """``mallopt`` parameters (glibc's ``malloc.h``)."""
@@ -71,7 +61,10 @@ TRIM_THRESHOLD = 2 * MMAP_THRESHOLD
 when an array is freed (glibc's dynamic rule: twice the mmap threshold). ``malloc_trim``
 (:func:`release_free_memory`) still returns all of it for large systems."""
 
-_USER_SETTINGS = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_PAD_")
+_SETTINGS = ("mmap_threshold", "trim_threshold", "top_pad")
+"""glibc's malloc settings that, set by the user, leave the thresholds to them: tunables
+``glibc.malloc.<name>`` (``GLIBC_TUNABLES``), environment variables ``MALLOC_<NAME>_``."""
+_USER_SETTINGS = tuple(f"MALLOC_{k.upper()}_" for k in _SETTINGS)
 _pinned: bool | None = None
 """Outcome of :func:`pin_heap_thresholds` (``None``: not tried yet)."""
 
@@ -89,8 +82,7 @@ def pin_heap_thresholds() -> bool:
     if _pinned is None:
         tunables = os.environ.get("GLIBC_TUNABLES", "")
         user = (any(v in os.environ for v in _USER_SETTINGS)
-                or any(f"glibc.malloc.{k}" in tunables
-                       for k in ("mmap_threshold", "trim_threshold", "top_pad")))
+                or any(f"glibc.malloc.{k}" in tunables for k in _SETTINGS))
         _pinned = (_mallopt is not None and not user
                    and bool(_mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD))
                    and bool(_mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)))
