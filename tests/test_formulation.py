@@ -205,6 +205,40 @@ def test_kernel_sums_with_one_weight_array_equal_two(derivatives, with_active):
     assert np.abs(one[rows, 0]).min() > 0.0
 
 
+@pytest.mark.parametrize("derivatives", [True, False])
+@pytest.mark.parametrize("weights", ["x is z", "two uniform", "z only", "x varies"])
+def test_kernel_sums_with_uniform_weights_read_the_slots_own(derivatives, weights, monkeypatch):
+    """Where every weight has one value (``smoothing._UNIFORM``), ``list_sums`` reads the
+    slot's own weights for its neighbours': the flag is passed exactly then (not where one
+    weight varies), and the sums equal, bit for bit, those of the pass that gathers them."""
+    from varsph import smoothing
+    from varsph.domain import Domain
+    from varsph.neighbours import NeighbourLists
+
+    rng = np.random.default_rng(3)
+    n = 500
+    pos = rng.random((n, 3))
+    H = rng.uniform(0.15, 0.25, n)
+    z = np.full(n, 0.37)
+    x = {"x is z": z, "two uniform": np.full(n, 1.9), "z only": None,
+         "x varies": rng.uniform(0.5, 1.5, n)}[weights]
+    lists = NeighbourLists.build(Domain(3, box=[1.0] * 3, periodic=True), pos, H)
+    opts = []
+    for name in ("_z_pass", "_zx_pass"):
+        real = getattr(smoothing, name)
+
+        def spy(kid, d, opt=0, real=real):
+            opts.append(opt)
+            return real(kid, d, opt)
+        monkeypatch.setattr(smoothing, name, spy)
+    got = smoothing.list_sums(lists, H, z, x, 0, 3, derivatives=derivatives)
+    monkeypatch.setattr(smoothing, "_uniform", lambda a: False)
+    gathered = smoothing.list_sums(lists, H, z, x, 0, 3, derivatives=derivatives)
+    assert [bool(o & smoothing._UNIFORM) for o in opts] == [weights != "x varies", False]
+    assert np.array_equal(got, gathered)
+    assert np.abs(got[:, 0]).min() > 0.0
+
+
 @pytest.mark.parametrize("reference", ["mass", "entropy"])
 @pytest.mark.parametrize("d", [1, 3])
 def test_search_lists_kept_give_the_rates_of_compacted_lists(reference, d, monkeypatch):

@@ -143,33 +143,40 @@ class Smoothing:
 
 
 _NO_DERIVATIVES = 1
-"""``opt`` of :func:`_z_term` and :func:`_zx_term`: the sums without their ``dW/dH``
+"""Flag of ``opt`` of :func:`_z_term` and :func:`_zx_term`: the sums without their ``dW/dH``
 columns."""
+_UNIFORM = 2
+"""Flag of ``opt`` of :func:`_z_term` and :func:`_zx_term`: every particle has the same
+weights (equal masses with the mass reference, for example), so the slot's own weights are
+read for its neighbour's: the same values, one column fewer gathered per weight (the sums are
+the same bit for bit; the passes 1.1-1.2x faster at 1e5: docs/engine.md)."""
 
 
 @nb.njit(inline="always")
 def _z_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """SPEC §3.2 sums at ``H_s`` with the weight ``z`` (row 0): ``sum z_t w(q)`` and
     ``sum z_t (d w + q w'(q))`` (``n`` and ``dn/dH`` up to ``C_d / H**d`` and ``-1/H``; the
-    second stays zero with ``opt`` = ``_NO_DERIVATIVES``)."""
+    second stays zero with the flag ``_NO_DERIVATIVES`` of ``opt``; with ``_UNIFORM``, ``z_t``
+    is read as ``z_s``)."""
     q = np.sqrt(r2) * props[s, 2]
     w, g = w_qdw(q, kid, d)
-    zt = props[t, 0]
-    if opt == _NO_DERIVATIVES:
+    zt = props[s if opt & _UNIFORM else t, 0]
+    if opt & _NO_DERIVATIVES:
         return acc[0] + zt * w, acc[1]
     return acc[0] + zt * w, acc[1] + zt * (d * w + g)
 
 
 @nb.njit(inline="always")
 def _zx_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
-    """:func:`_z_term` for the weights ``z`` (row 0) and ``x`` (row 1). With ``opt`` =
-    ``_NO_DERIVATIVES`` the derivative sums are left out (columns 1 and 3 stay zero: fixed H
-    needs none)."""
+    """:func:`_z_term` for the weights ``z`` (row 0) and ``x`` (row 1). With the flag
+    ``_NO_DERIVATIVES`` of ``opt`` the derivative sums are left out (columns 1 and 3 stay
+    zero: fixed H needs none); with ``_UNIFORM`` both weights are read at ``s``."""
     q = np.sqrt(r2) * props[s, 2]
     w, g = w_qdw(q, kid, d)
-    zt = props[t, 0]
-    xt = props[t, 1]
-    if opt == _NO_DERIVATIVES:
+    u = s if opt & _UNIFORM else t
+    zt = props[u, 0]
+    xt = props[u, 1]
+    if opt & _NO_DERIVATIVES:
         return acc[0] + zt * w, acc[1], acc[2] + xt * w, acc[3]
     g += d * w
     return acc[0] + zt * w, acc[1] + zt * g, acc[2] + xt * w, acc[3] + xt * g
@@ -178,8 +185,8 @@ def _zx_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
 @cache
 def _z_pass(kid: int, d: int, opt: int = 0):
     """The compiled :func:`_z_term` pass for kernel ``kid`` in ``d`` dimensions (constants of
-    the compiled code, so that the kernel's branches fold and the loop vectorises; ``opt =
-    _NO_DERIVATIVES``: no derivative sum)."""
+    the compiled code, so that the kernel's branches fold and the loop vectorises; ``opt``:
+    the flags ``_NO_DERIVATIVES``, no derivative sum, and ``_UNIFORM``, uniform weights)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, wrap, props, out, active, nt):
         gather_with(_z_term, (0.0, 0.0), off, nbr, pos, length, inv_length, wrap, props,
@@ -189,8 +196,7 @@ def _z_pass(kid: int, d: int, opt: int = 0):
 
 @cache
 def _zx_pass(kid: int, d: int, opt: int = 0):
-    """The compiled :func:`_zx_term` pass (see :func:`_z_pass`; ``opt = _NO_DERIVATIVES``: no
-    derivative sums)."""
+    """The compiled :func:`_zx_term` pass (see :func:`_z_pass` for ``opt``)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, wrap, props, out, active, nt):
         gather_with(_zx_term, (0.0, 0.0, 0.0, 0.0), off, nbr, pos, length, inv_length, wrap,
@@ -228,6 +234,11 @@ def _sorted_weights(x: np.ndarray, z: np.ndarray,
     return (zs if x is z else take_rows(np.asarray(x, dtype=np.float64), order)), zs
 
 
+def _uniform(a: np.ndarray) -> bool:
+    """Whether every entry of the ``(N,)`` array ``a`` has one value."""
+    return bool(a.size and a.min() == a.max())
+
+
 def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray | None,
               kernel_id: int, d: int, active: np.ndarray | None = None,
               out: np.ndarray | None = None, derivatives: bool = True) -> np.ndarray:
@@ -249,6 +260,8 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     act = np.empty(0, dtype=np.bool_) if active is None else active
     same = x is z  # (the mass and number references: one sum serves both weights)
     opt = 0 if derivatives or x is None else _NO_DERIVATIVES
+    if _uniform(z) and (x is None or same or _uniform(x)):
+        opt |= _UNIFORM
     run = (_z_pass(int(kernel_id), int(d), opt) if x is None or same
            else _zx_pass(int(kernel_id), int(d), opt))
     run(*lists.arrays(), props, out, act, n_threads())
