@@ -21,7 +21,11 @@ builds it (about 10 minutes on 2 cores) in its own virtual environment, beside n
 Without PySPH the script times varsph alone and says so. Threads: PySPH runs serially unless
 built with OpenMP and asked for it; compare at ``--threads 1`` (the default). The two codes take
 turns, one evaluation each, so that both see the same phases of the machine's speed; the table
-gives the ratio of the medians and the range of the per-turn ratios.
+gives the ratio of the medians and the range of the per-turn ratios, and the JSON each turn's
+times. The first ``--warmup`` turns (default 3) are not timed: in a process shared with PySPH,
+varsph's heap grows over its first evaluations (at 1e5 on the development VM: 4213, 1332 and
+644 page faults with 88, 72 and 20 ms of system time in the first three, 1 by the sixth),
+which made those turns' ratios 2.7-3.8 against ~6 after them.
 """
 
 from __future__ import annotations
@@ -92,7 +96,8 @@ def _timed(f):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, nargs="+", default=[10_000, 100_000])
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=5, help="timed turns")
+    ap.add_argument("--warmup", type=int, default=3, help="untimed turns before them")
     ap.add_argument("--threads", type=int, default=1, help="varsph threads (PySPH runs serially)")
     ap.add_argument("--json", help="write the records here")
     args = ap.parse_args(argv)
@@ -115,18 +120,21 @@ def main(argv=None) -> int:
         run_p, pa = pysph_case(pos, vel, N, H) if have_pysph else (None, None)
         # the two codes take turns, so that both see the same phases of the machine's speed
         tv, tp = [], []
-        for _ in range(args.repeats):
+        for turn in range(max(0, args.warmup) + args.repeats):
             t, rates = _timed(run_v)
-            tv.append(t)
-            if have_pysph:
-                tp.append(_timed(run_p)[0])
+            tp_turn = _timed(run_p)[0] if have_pysph else None
+            if turn >= args.warmup:
+                tv.append(t)
+                if have_pysph:
+                    tp.append(tp_turn)
         rec = {"n": N, "threads": args.threads, "varsph_s": float(np.median(tv)),
                "varsph_min_s": float(np.min(tv)), "varsph_updates_per_s": N / float(np.median(tv)),
+               "warmup_turns": max(0, args.warmup), "varsph_turns_s": tv,
                "neighbours_per_particle": 2.0 * rates.smoothing.n_pairs / N}
         line = (f"{N:>8} {rec['varsph_s']:>10.4f} {rec['varsph_updates_per_s']:>9.2e}")
         if have_pysph:
             rec.update(pysph_s=float(np.median(tp)), pysph_min_s=float(np.min(tp)),
-                       pysph_updates_per_s=N / float(np.median(tp)))
+                       pysph_updates_per_s=N / float(np.median(tp)), pysph_turns_s=tp)
             rec["ratio"] = rec["varsph_updates_per_s"] / rec["pysph_updates_per_s"]
             pairs = np.array(tp) / np.array(tv)
             rec["ratio_per_turn"] = pairs.tolist()
