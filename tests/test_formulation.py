@@ -232,7 +232,7 @@ def test_kernel_sums_with_uniform_weights_read_the_slots_own(derivatives, weight
             return real(kid, d, opt)
         monkeypatch.setattr(smoothing, name, spy)
     got = smoothing.list_sums(lists, H, z, x, 0, 3, derivatives=derivatives)
-    monkeypatch.setattr(smoothing, "_uniform", lambda a: False)
+    monkeypatch.setattr(smoothing, "uniform", lambda a: False)
     gathered = smoothing.list_sums(lists, H, z, x, 0, 3, derivatives=derivatives)
     assert [bool(o & smoothing._UNIFORM) for o in opts] == [weights != "x varies", False]
     assert np.array_equal(got, gathered)

@@ -259,6 +259,12 @@ def float_bits(typingctx, x):
     return types.int64(types.float64), codegen
 
 
+def uniform(a: np.ndarray) -> bool:
+    """Whether every entry of the array ``a`` has one value (none for an empty one; a NaN
+    makes it False): a pass can then read a particle's own entry for its neighbour's."""
+    return bool(a.size and a.min() == a.max())
+
+
 @nb.njit(cache=True, parallel=True)
 def _put_table(table, order, scalars, ks, vectors, kv):
     ident = order.size == 0  # (no order: the identity)

@@ -25,7 +25,7 @@ from .domain import Domain
 from .eos import IdealGas
 from .errors import ConfigError, StateError
 from .kernels import NORM, Kernel, kernel_F, w_dwq_iq
-from .loops import FAST, TERM_SIG, float_bits, gather_with, put_table, scatter_rows
+from .loops import FAST, TERM_SIG, float_bits, gather_with, put_table, scatter_rows, uniform
 from .memory import release_free_memory
 from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
@@ -150,9 +150,9 @@ def _force_options(diss: Dissipation | None, x: np.ndarray, z: np.ndarray, masse
         opt |= _MASS_WEIGHTS
     if not sm.psi.any():
         opt |= _NO_PSI
-    if sm.H.min() == sm.H.max():  # (a uniform fixed H)
+    if uniform(sm.H):  # (a uniform fixed H)
         opt |= _EQUAL_H
-    if diss is not None and alpha.min() == alpha.max():  # (no switch)
+    if diss is not None and uniform(alpha):  # (no switch)
         opt |= _EQUAL_ALPHA
     return opt
 

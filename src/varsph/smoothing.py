@@ -23,7 +23,7 @@ from . import memory
 from .domain import Domain
 from .errors import ConvergenceError, StateError
 from .kernels import NORM, kernel_all, w_qdw
-from .loops import FAST, gather_with, put_table, scatter_rows, take_rows
+from .loops import FAST, gather_with, put_table, scatter_rows, take_rows, uniform
 from .neighbours import NeighbourLists, cell_order
 from .threads import n_threads
 
@@ -149,7 +149,7 @@ _UNIFORM = 2
 """Flag of ``opt`` of :func:`_z_term` and :func:`_zx_term`: every particle has the same
 weights (equal masses with the mass reference, for example), so the slot's own weights are
 read for its neighbour's: the same values, one column fewer gathered per weight (the sums are
-the same bit for bit; the passes 1.1-1.2x faster at 1e5: docs/engine.md)."""
+the same bit for bit; the passes 1.08-1.20x faster at 1e5: docs/engine.md)."""
 
 
 @nb.njit(inline="always")
@@ -234,11 +234,6 @@ def _sorted_weights(x: np.ndarray, z: np.ndarray,
     return (zs if x is z else take_rows(np.asarray(x, dtype=np.float64), order)), zs
 
 
-def _uniform(a: np.ndarray) -> bool:
-    """Whether every entry of the ``(N,)`` array ``a`` has one value."""
-    return bool(a.size and a.min() == a.max())
-
-
 def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray | None,
               kernel_id: int, d: int, active: np.ndarray | None = None,
               out: np.ndarray | None = None, derivatives: bool = True) -> np.ndarray:
@@ -260,7 +255,7 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     act = np.empty(0, dtype=np.bool_) if active is None else active
     same = x is z  # (the mass and number references: one sum serves both weights)
     opt = 0 if derivatives or x is None else _NO_DERIVATIVES
-    if _uniform(z) and (x is None or same or _uniform(x)):
+    if uniform(z) and (x is None or same or uniform(x)):
         opt |= _UNIFORM
     run = (_z_pass(int(kernel_id), int(d), opt) if x is None or same
            else _zx_pass(int(kernel_id), int(d), opt))
