@@ -260,8 +260,8 @@ def float_bits(typingctx, x):
 
 
 def uniform(a: np.ndarray) -> bool:
-    """Whether every entry of the array ``a`` has one value (none for an empty one; a NaN
-    makes it False): a pass can then read a particle's own entry for its neighbour's."""
+    """Whether every entry of the array ``a`` has one value (False for an empty array and
+    for one holding a NaN): a pass can then read a particle's own entry for its neighbour's."""
     return bool(a.size and a.min() == a.max())
 
 
