@@ -57,14 +57,23 @@ class _FakeMallopt:
         return 1
 
 
-def test_heap_thresholds_are_pinned_once_at_glibc_maxima(monkeypatch):
-    """The first call sets the mmap threshold to 32 MiB and the trim threshold to 64 MiB
-    (glibc's dynamic maxima), later calls do nothing; release_free_memory makes that call."""
+def _fresh_pin(monkeypatch, env: dict[str, str] | None = None) -> _FakeMallopt:
+    """A not-yet-tried pin with a recording ``mallopt`` and none of glibc's threshold settings
+    in the environment but ``env``."""
+    for v in memory._USER_SETTINGS + ("GLIBC_TUNABLES",):
+        monkeypatch.delenv(v, raising=False)
+    for name, value in (env or {}).items():
+        monkeypatch.setenv(name, value)
     fake = _FakeMallopt()
     monkeypatch.setattr(memory, "_mallopt", fake)
     monkeypatch.setattr(memory, "_pinned", None)
-    for v in memory._USER_SETTINGS + ("GLIBC_TUNABLES",):
-        monkeypatch.delenv(v, raising=False)
+    return fake
+
+
+def test_heap_thresholds_are_pinned_once_at_glibc_maxima(monkeypatch):
+    """The first call sets the mmap threshold to 32 MiB and the trim threshold to 64 MiB
+    (glibc's dynamic maxima), later calls do nothing; release_free_memory makes that call."""
+    fake = _fresh_pin(monkeypatch)
     memory.release_free_memory(10)
     assert fake.calls == [(memory._M_MMAP_THRESHOLD, 32 << 20),
                           (memory._M_TRIM_THRESHOLD, 64 << 20)]
@@ -80,19 +89,11 @@ def test_heap_thresholds_set_by_the_user_are_left_alone(monkeypatch):
     settings += [("GLIBC_TUNABLES", f"glibc.malloc.{k}=1048576")
                  for k in ("mmap_threshold", "trim_threshold", "top_pad")]
     for name, value in settings:
-        for v in memory._USER_SETTINGS + ("GLIBC_TUNABLES",):
-            monkeypatch.delenv(v, raising=False)
-        monkeypatch.setenv(name, value)
-        fake = _FakeMallopt()
-        monkeypatch.setattr(memory, "_mallopt", fake)
-        monkeypatch.setattr(memory, "_pinned", None)
+        fake = _fresh_pin(monkeypatch, {name: value})
         assert memory.pin_heap_thresholds() is False and fake.calls == [], name
     # other tunables do not count as threshold settings
-    monkeypatch.setenv("GLIBC_TUNABLES", "glibc.malloc.arena_max=2")
-    fake = _FakeMallopt()
-    monkeypatch.setattr(memory, "_mallopt", fake)
-    monkeypatch.setattr(memory, "_pinned", None)
+    fake = _fresh_pin(monkeypatch, {"GLIBC_TUNABLES": "glibc.malloc.arena_max=2"})
     assert memory.pin_heap_thresholds() is True and len(fake.calls) == 2
+    _fresh_pin(monkeypatch)
     monkeypatch.setattr(memory, "_mallopt", None)
-    monkeypatch.setattr(memory, "_pinned", None)
     assert memory.pin_heap_thresholds() is False

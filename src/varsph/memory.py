@@ -14,7 +14,7 @@ faulted in again by the next: 4200-4800 page faults (17-19 MB, 8-16 ms of system
 equal-work evaluation at 1e5 taking turns with another code in one process, none alone. The
 first call of :func:`release_free_memory` therefore pins them at glibc's own maxima
 (:func:`pin_heap_thresholds`), unless the user has set them (``MALLOC_MMAP_THRESHOLD_``,
-``MALLOC_TRIM_THRESHOLD_`` or ``GLIBC_TUNABLES``).
+``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_TOP_PAD_`` or their ``GLIBC_TUNABLES``).
 """
 
 from __future__ import annotations
