@@ -102,6 +102,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="write the records here")
     args = ap.parse_args(argv)
     from varsph.bench import make_box
+    from varsph.memory import manage_process_heap
+
+    manage_process_heap()  # (process-wide allocator settings, as in `varsph bench`)
 
     try:
         import pysph  # noqa: F401

@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from .memory import manage_process_heap
 from .problems import lattice
 
 PHASES = ("neighbours", "smoothing", "force", "timestep", "other")
@@ -161,6 +162,7 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
     if not threads or min(threads) < 1:
         raise ValueError(f"threads must be a non-empty list of positive counts, got {threads!r}")
     repeats = max(1, int(repeats))
+    manage_process_heap()  # (as `varsph run` does: a benchmark's process is varsph's own)
     pos, vel, N = make_box(n, seed, shuffle)
     t0 = time.perf_counter()
     set_threads(threads[0])

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import ConfigError, VarsphError
+from .memory import manage_process_heap
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
@@ -214,6 +215,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         ap.print_help()
         return 0
+    manage_process_heap()  # (process-wide allocator settings: this process is varsph's own)
     try:
         return int(args.func(args))
     except VarsphError as e:

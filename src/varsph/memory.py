@@ -11,10 +11,19 @@ glibc's thresholds move with what the process frees (an mmap threshold raised to
 mapping freed, up to 32 MB, a trim threshold twice that), so other code's allocations between
 two evaluations can leave them where the heap's top is returned after each evaluation and
 faulted in again by the next: 4200-4800 page faults (17-19 MB, 8-16 ms of system time) per
-equal-work evaluation at 1e5 taking turns with another code in one process, none alone. The
-first call of :func:`release_free_memory` therefore pins them at glibc's own maxima
-(:func:`pin_heap_thresholds`), unless the user has set them (``MALLOC_MMAP_THRESHOLD_``,
-``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_TOP_PAD_`` or their ``GLIBC_TUNABLES``).
+equal-work evaluation at 1e5 taking turns with another code in one process, none alone.
+:func:`pin_heap_thresholds` therefore pins them at glibc's own maxima, unless the user has set
+them (``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_TOP_PAD_`` or their
+``GLIBC_TUNABLES``).
+
+Both act on the whole process, so in the Python API they are opt-in: until
+:func:`manage_process_heap` is called, :func:`release_free_memory` does nothing and no
+threshold is touched. The ``varsph`` command and the benchmarks (``varsph bench``,
+:mod:`varsph.bench`, ``benchmarks/pysph_compare.py``) turn them on, as their process is
+varsph's own. A script whose process runs varsph alone can do the same, once before the
+first step: ``varsph.memory.manage_process_heap()`` (the trims matter from :data:`TRIM_ABOVE`
+particles: about 150 B per particle at 1e6). The buffers of :func:`kept_buffer` are
+varsph's own memory and need no opt-in.
 """
 
 from __future__ import annotations
@@ -25,7 +34,7 @@ import sys
 
 import numpy as np
 
-_TRIM_ABOVE = 1 << 18
+TRIM_ABOVE = 1 << 18
 """Release only for systems of at least this many particles: below it the pages kept (about
 40 MB at this size) are small next to the interpreter's ~170 MB, and each call (about 2.5 ms at
 N = 1e5, proportional to N) and the page faults of reusing the pages would cost ~1 % a step."""
@@ -67,13 +76,16 @@ _SETTINGS = ("mmap_threshold", "trim_threshold", "top_pad")
 _USER_SETTINGS = tuple(f"MALLOC_{k.upper()}_" for k in _SETTINGS)
 _pinned: bool | None = None
 """Outcome of :func:`pin_heap_thresholds` (``None``: not tried yet)."""
+_managed = False
+"""Whether :func:`manage_process_heap` has turned the process-wide settings on."""
 
 
 def pin_heap_thresholds() -> bool:
     """Fix glibc's mmap and trim thresholds at :data:`MMAP_THRESHOLD` and
     :data:`TRIM_THRESHOLD`, the values its dynamic rule reaches once a 32 MB array is freed, so
     that the heap pages an evaluation frees stay resident for the next, whatever other code
-    allocates in between. Process-wide, done once; left alone where the user has set the
+    allocates in between. Process-wide, done once (by :func:`manage_process_heap`; nothing
+    else in varsph calls it); left alone where the user has set the
     thresholds (the environment variables ``MALLOC_MMAP_THRESHOLD_``,
     ``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_TOP_PAD_``, or ``GLIBC_TUNABLES`` naming
     ``glibc.malloc``'s ``mmap_threshold``, ``trim_threshold`` or ``top_pad``) and on other C
@@ -89,12 +101,27 @@ def pin_heap_thresholds() -> bool:
     return _pinned
 
 
+def manage_process_heap(enabled: bool = True) -> bool:
+    """Let varsph change the C allocator's process-wide behaviour (``enabled``), or stop it.
+
+    Enabled: the heap's thresholds are pinned now (:func:`pin_heap_thresholds`: once per
+    process, and not where the user has set them), and :func:`release_free_memory` returns the
+    heap's free pages to the OS (``malloc_trim``) before an evaluation's large buffers. Off (the
+    default of the Python API, as both act on the whole process, the caller's own allocations
+    included): :func:`release_free_memory` does nothing. Turning it off again stops the trims;
+    thresholds already pinned stay so (glibc has no way back to its dynamic rule). The
+    ``varsph`` command and the benchmarks turn it on. Returns whether the thresholds are pinned.
+    """
+    global _managed
+    _managed = bool(enabled)
+    return pin_heap_thresholds() if _managed else bool(_pinned)
+
+
 def release_free_memory(n_particles: int) -> None:
-    """Return the C heap's free pages to the OS (glibc's ``malloc_trim``; a no-op on other C
-    libraries and for systems of fewer than ``_TRIM_ABOVE`` particles). The first call pins
-    the heap's thresholds (:func:`pin_heap_thresholds`). Changes no data."""
-    pin_heap_thresholds()
-    if _malloc_trim is not None and n_particles >= _TRIM_ABOVE:
+    """Return the C heap's free pages to the OS (glibc's ``malloc_trim``), where
+    :func:`manage_process_heap` has turned that on; a no-op otherwise, on other C libraries and
+    for systems of fewer than :data:`TRIM_ABOVE` particles. Changes no data."""
+    if _managed and _malloc_trim is not None and n_particles >= TRIM_ABOVE:
         _malloc_trim(0)
 
 
@@ -107,7 +134,7 @@ _KEPT_ROOM = 1.1
 
 def kept_buffer(name: str, size: int, dtype: np.dtype | type, n_particles: int) -> np.ndarray:
     """A 1-D array of ``size`` entries of ``dtype``, contents undefined, for the per-build
-    buffer ``name``: for systems of fewer than ``_TRIM_ABOVE`` particles a view of the buffer
+    buffer ``name``: for systems of fewer than :data:`TRIM_ABOVE` particles a view of the buffer
     kept from the last call, when it is large enough and no array refers to it any more (no
     view of it is alive), else of a new buffer (``_KEPT_ROOM`` times larger), which is then
     the one kept; for larger systems a new array, and nothing is kept (the peak memory there
@@ -115,7 +142,7 @@ def kept_buffer(name: str, size: int, dtype: np.dtype | type, n_particles: int) 
     ``base`` is None). A result, and every view of it, stays valid while held: the buffer it
     views is then not reused."""
     dtype = np.dtype(dtype)
-    if n_particles >= _TRIM_ABOVE:
+    if n_particles >= TRIM_ABOVE:
         _KEPT.pop(name, None)
         return np.empty(size, dtype=dtype)
     buf = _KEPT.pop(name, None)  # (held here alone while it is checked: one reference)

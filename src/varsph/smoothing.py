@@ -265,7 +265,7 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     return out
 
 
-_COMPACT_ABOVE = memory._TRIM_ABOVE
+_COMPACT_ABOVE = memory.TRIM_ABOVE
 """Systems of at least this many particles have the H solve's lists compacted to the pairs
 within ``max(H_i, H_j)`` before the passes that follow (the lists' memory sets the peak of a
 step there); smaller ones keep the candidates of the search radius, whose terms are exact
