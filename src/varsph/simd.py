@@ -2,16 +2,43 @@
 candidate slots with their neighbours' indices written in order, either packed in a register
 by a compress (``vpcompressd`` with AVX-512) and written with one masked store
 (:func:`neighbours8`), or, on any CPU, as the block's first slot plus a row of a table of
-packed lane numbers, with one 8-lane store (:func:`neighbours8_packed`,
-:func:`neighbours8_unshifted`); and the gather passes' tuning (:func:`tune_gathers`).
+packed lanes, with one 8-lane store (:func:`neighbours8_packed`,
+:func:`neighbours8_unshifted`); the list compaction's blocks of 8 (:func:`compress8`,
+:func:`compress8_packed`); and the gather passes' tuning (:func:`tune_gathers`).
 
 :data:`COMPRESS_STORE` says whether the compiled code's target has the compress instruction
 (AVX-512 F and VL); without it LLVM expands a compress-store into scalar code, slower than the
 packed lanes, which the list search then uses instead. This module knows no physics.
+
+Two implementations, with the same signatures and the same results (:class:`Kernels`):
+:data:`VECTOR`, numba intrinsics that write LLVM IR by hand (LLVM intrinsics whose names and
+signatures can change between LLVM versions: the pointer mangling of ``llvm.masked.store``
+already differs between typed and opaque pointers), and :data:`PORTABLE`, plain numba code
+(a scalar loop over the 8 slots, the kept indices written in order; the tuning a no-op). The
+module's names (:func:`neighbours8` ... :func:`tune_gathers`, those that the list search and
+the gather passes import) are :data:`KERNELS`: the vector ones where a probe at import builds
+them and they give the portable ones' results on a small fixed input (:func:`vector_problem`:
+one small compiled function for the block kernels and one for the tuning, both kept in
+numba's cache), else the portable ones, with a :class:`RuntimeWarning`; :data:`FALLBACK`
+names those replaced and why.
+
+The environment variable ``VARSPH_PORTABLE_SIMD=1`` (:data:`PORTABLE_ENV`; read at import)
+selects the portable ones without a probe, e.g. to test them or to rule out the vector code.
+Functions compiled with ``cache=True`` do not record which implementation they call, so a
+cache written before the switch keeps the old one: point ``NUMBA_CACHE_DIR`` at a fresh
+folder when switching. (A probe's failure needs no such care: numba's cache is keyed by
+numba's version, which fixes llvmlite's, and by the target CPU.)
 """
 
 from __future__ import annotations
 
+import os
+import warnings
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numba as nb
+import numpy as np
 from llvmlite import binding as llvm
 from llvmlite import ir
 from numba import types
@@ -281,23 +308,23 @@ _PACKED_DOC = """
     contiguous) needs room for 8 entries from ``w``; the entries past the passing ones are
     garbage (the next block's write covers them)."""
 
-neighbours8 = intrinsic(_neighbours8_compress)
-neighbours8.__doc__ = _TEST_DOC + """
+_vector_neighbours8 = intrinsic(_neighbours8_compress)
+_vector_neighbours8.__doc__ = _TEST_DOC + """
 
     The passing lanes packed in a register (``vpcompressd`` with AVX-512) and written with one
     masked store: ``out`` (uint32, contiguous) needs room
     for ``valid`` entries from ``w``; nothing past the passing entries is written."""
 
-neighbours8_packed = intrinsic(_neighbours8_packed(True))
-neighbours8_packed.__doc__ = _TEST_DOC + _PACKED_DOC
+_vector_neighbours8_packed = intrinsic(_neighbours8_packed(True))
+_vector_neighbours8_packed.__doc__ = _TEST_DOC + _PACKED_DOC
 
-neighbours8_unshifted = intrinsic(_neighbours8_packed(False))
-neighbours8_unshifted.__doc__ = _TEST_DOC + _PACKED_DOC + """ The shifts are taken as zero
+_vector_neighbours8_unshifted = intrinsic(_neighbours8_packed(False))
+_vector_neighbours8_unshifted.__doc__ = _TEST_DOC + _PACKED_DOC + """ The shifts are taken as zero
     and not subtracted (``a - 0.0 == a`` exactly: the same results as with zero shifts)."""
 
 
 @intrinsic
-def compress8(typingctx, values, k, flags, j, valid, out, w):
+def _vector_compress8(typingctx, values, k, flags, j, valid, out, w):
     """Write the entries ``values[k + i]`` with ``flags[j + i] != 0``, ``i < min(valid, 8)``,
     to ``out[w:]`` in order and return their number (uint32 ``values`` and ``out``, uint8
     ``flags``, contiguous and readable up to ``k + 7`` and ``j + 7``). ``out`` may be
@@ -327,7 +354,7 @@ def compress8(typingctx, values, k, flags, j, valid, out, w):
 
 
 @intrinsic
-def compress8_packed(typingctx, values, k, flags, j, out, w):
+def _vector_compress8_packed(typingctx, values, k, flags, j, out, w):
     """Write the entries ``values[k + i]`` with ``flags[j + i] != 0``, ``i < 8``, to
     ``out[w:]`` in order and return their number, without a compress instruction: the block's
     flags make an 8-bit mask, whose row of the packed-lanes table permutes the 8 values (one
@@ -400,7 +427,7 @@ def _tuning_of(term) -> str:
 
 
 @intrinsic
-def tune_gathers(typingctx, term):
+def _vector_tune_gathers(typingctx, term):
     """Compile the function this is called in (a gather pass's parallel loop over ``term``)
     with :data:`GATHER_TUNING` (or, for a term marked with :func:`wide_vectors`,
     :data:`WIDE_GATHER_TUNING`) added to the target's features (the LLVM function attribute
@@ -419,3 +446,250 @@ def tune_gathers(typingctx, term):
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+# ---------------------------------------------------------------------------------------------
+# The portable implementation: plain numba code, the same results
+
+
+@nb.njit(cache=True)
+def _test_block(x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out, w, shifted):
+    """The block test of :data:`_TEST_DOC` in a scalar loop (``shifted``: the shifts
+    subtracted), the passing slots written to ``out[w:]`` in order; returns their number.
+    Compiled on its own, without fast-math flags whatever its caller's: the operations of the
+    vector test, in its order, with no fused multiply-add."""
+    lo_ = np.int64(lo)
+    s_ = np.int64(s)
+    w_ = np.int64(w)
+    kept = 0
+    for i in range(min(np.int64(valid), 8)):
+        t = lo_ + i
+        if t == s_:
+            continue
+        dx = x0 - x[t]
+        dy = y0 - y[t]
+        dz = z0 - z[t]
+        if shifted:
+            dx = dx - shx
+            dy = dy - shy
+            dz = dz - shz
+        rt = r2[t]
+        if dx * dx + dy * dy + dz * dz < (Rs2 if Rs2 > rt else rt):
+            out[w_ + kept] = t
+            kept += 1
+    return kept
+
+
+@nb.njit(cache=True)
+def _portable_neighbours8(x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out, w):
+    return _test_block(x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out, w, True)
+
+
+@nb.njit(cache=True)
+def _portable_neighbours8_unshifted(x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s,
+                                    out, w):
+    return _test_block(x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out, w, False)
+
+
+_PORTABLE_DOC = """
+
+    Portable (plain numba code): a scalar loop over the slots, only the passing entries
+    written (``out`` needs room for them alone; nothing past them is written)."""
+
+_portable_neighbours8.__doc__ = _TEST_DOC + _PORTABLE_DOC
+_portable_neighbours8_unshifted.__doc__ = (_TEST_DOC + _PORTABLE_DOC
+                                           + " The shifts are not subtracted.")
+
+
+@nb.njit(cache=True)
+def _portable_compress8(values, k, flags, j, valid, out, w):
+    """:func:`compress8` in a scalar loop (plain numba code): the flagged entries written to
+    ``out[w:]`` in order, each after it is read (so ``out`` may be ``values`` with
+    ``w <= k``); returns their number."""
+    k_ = np.int64(k)
+    j_ = np.int64(j)
+    w_ = np.int64(w)
+    kept = 0
+    for i in range(min(np.int64(valid), 8)):
+        if flags[j_ + i] != 0:
+            out[w_ + kept] = values[k_ + i]
+            kept += 1
+    return kept
+
+
+@nb.njit(cache=True)
+def _portable_compress8_packed(values, k, flags, j, out, w):
+    """:func:`compress8_packed` in a scalar loop (plain numba code): :func:`compress8` of a
+    whole block; only the kept entries are written."""
+    return _portable_compress8(values, k, flags, j, 8, out, w)
+
+
+@intrinsic
+def _portable_tune_gathers(typingctx, term):
+    """:func:`tune_gathers` that tunes nothing: no code and no function attribute (the gather
+    passes compiled with the target's features alone)."""
+
+    def codegen(context, builder, signature, args):
+        return context.get_dummy_value()
+
+    return types.none(term), codegen
+
+
+class Kernels(NamedTuple):
+    """One implementation of the module's compiled helpers, by name; every implementation has
+    the same signatures and gives the same results (the entries past the kept ones that a
+    packed store may write aside)."""
+
+    neighbours8: Callable
+    neighbours8_packed: Callable
+    neighbours8_unshifted: Callable
+    compress8: Callable
+    compress8_packed: Callable
+    tune_gathers: Callable
+
+
+VECTOR = Kernels(_vector_neighbours8, _vector_neighbours8_packed, _vector_neighbours8_unshifted,
+                 _vector_compress8, _vector_compress8_packed, _vector_tune_gathers)
+"""The hand-written LLVM IR (numba intrinsics): the fast implementation, where it builds."""
+
+PORTABLE = Kernels(_portable_neighbours8, _portable_neighbours8, _portable_neighbours8_unshifted,
+                   _portable_compress8, _portable_compress8_packed, _portable_tune_gathers)
+"""Plain numba code (the packed tests are the compress one; the tuning a no-op): any LLVM."""
+
+_BLOCKS = ("neighbours8", "neighbours8_packed", "neighbours8_unshifted", "compress8",
+           "compress8_packed")
+"""The block kernels, probed and chosen together (the gather tuning apart)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# The probe and the choice
+
+
+@nb.njit(cache=True)
+def _probe_blocks(x, y, z, r2, values, flags, out, kept):
+    """The vector block kernels on the probe's input (:func:`_probe_input`): three block tests
+    (shifted, packed with a partial block, unshifted) into ``out`` and two compactions into
+    ``kept``; returns the numbers of entries written (:func:`_expected_blocks`: the same with
+    the portable code)."""
+    w = _vector_neighbours8(x, y, z, r2, 0, 8, x[3], y[3], z[3], 0.25, 0.0, 0.0, r2[3], 3, out, 0)
+    w += _vector_neighbours8_packed(x, y, z, r2, 8, 6, x[9], y[9], z[9], 0.0, -0.25, 0.25,
+                                    r2[9], 9, out, w)
+    w += _vector_neighbours8_unshifted(x, y, z, r2, 16, 8, x[2], y[2], z[2], 0.0, 0.0, 0.0,
+                                       r2[2], -1, out, w)
+    m = _vector_compress8(values, 0, flags, 0, 7, kept, 0)
+    m += _vector_compress8_packed(values, 8, flags, 8, kept, m)
+    return w, m
+
+
+def _expected_blocks(x, y, z, r2, values, flags, out, kept):
+    """:func:`_probe_blocks` with the portable code, run as Python (nothing compiled)."""
+    test, compress = _test_block.py_func, _portable_compress8.py_func
+    w = test(x, y, z, r2, 0, 8, x[3], y[3], z[3], 0.25, 0.0, 0.0, r2[3], 3, out, 0, True)
+    w += test(x, y, z, r2, 8, 6, x[9], y[9], z[9], 0.0, -0.25, 0.25, r2[9], 9, out, w, True)
+    w += test(x, y, z, r2, 16, 8, x[2], y[2], z[2], 0.0, 0.0, 0.0, r2[2], -1, out, w, False)
+    m = compress(values, 0, flags, 0, 7, kept, 0)
+    m += compress(values, 8, flags, 8, 8, kept, m)
+    return w, m
+
+
+def _probe_input() -> tuple[np.ndarray, ...]:
+    """The probe's arrays: 24 slots on a grid of eighths (exact ties at the radii), 24 values
+    and flags, and room for the outputs (``out``: 3 blocks and a packed store's 8 past)."""
+    rng = np.random.default_rng(25)
+    x, y, z = (rng.integers(0, 8, 24) / 8.0 for _ in range(3))
+    r2 = rng.choice([0.0, 0.0625, 0.25], 24)
+    values = rng.integers(0, 2**32, 24, dtype=np.uint32)
+    flags = rng.integers(0, 2, 24).astype(np.uint8)
+    return x, y, z, r2, values, flags, np.zeros(32, np.uint32), np.zeros(24, np.uint32)
+
+
+@nb.njit(cache=True)
+def _probe_term(v):
+    return v + 1.0
+
+
+@nb.njit(cache=True)
+def _probe_tuning(v):
+    """The vector gather tuning in a function that calls a term."""
+    _vector_tune_gathers(_probe_term)
+    return _probe_term(v)
+
+
+def _run_probe(which: str) -> str | None:
+    """The probe :func:`vector_problem` describes, run now."""
+    try:
+        if which == "tuning":
+            return None if _probe_tuning(1.0) == 2.0 else "the tuned function gave a wrong result"
+        got, want = _probe_input(), _probe_input()
+        (w, m), expected = _probe_blocks(*got), _expected_blocks(*want)
+        if ((w, m) != expected or not np.array_equal(got[-2][:w], want[-2][:w])
+                or not np.array_equal(got[-1][:m], want[-1][:m])):
+            return "the vector block kernels' results differ from the portable code's"
+        return None
+    except Exception as e:  # (any failure to type, lower, verify or compile the IR)
+        lines = str(e).strip().splitlines()
+        return f"{type(e).__name__}: {lines[0] if lines else ''}"[:300]
+
+
+_problems: dict[str, str | None] = {}
+"""The probes' outcomes, by group (:func:`vector_problem`)."""
+
+
+def vector_problem(which: str = "blocks") -> str | None:
+    """Why the :data:`VECTOR` kernels of ``which`` cannot be used here, or ``None`` where they
+    can: ``"blocks"``, the five block kernels, compiled in one small function, run on a fixed
+    input (slots on a grid, with ties) and compared with the :data:`PORTABLE` ones';
+    ``"tuning"``, :func:`tune_gathers`, compiled in a function that calls a term. The reason
+    is the exception that building them raised (its type and first line), or the differing
+    results. Probed once per process (the compiled probes are kept in numba's cache)."""
+    if which not in ("blocks", "tuning"):
+        raise ValueError(f"which must be 'blocks' or 'tuning', got {which!r}")
+    if which not in _problems:
+        _problems[which] = _run_probe(which)
+    return _problems[which]
+
+
+PORTABLE_ENV = "VARSPH_PORTABLE_SIMD"
+"""The environment variable that, set to anything but ``""``, ``0``, ``false``, ``no`` or
+``off`` at import, makes :data:`KERNELS` the :data:`PORTABLE` ones without a probe."""
+
+
+def portable_forced() -> bool:
+    """Whether :data:`PORTABLE_ENV` asks for the portable kernels (as read now)."""
+    return os.environ.get(PORTABLE_ENV, "").strip().lower() not in ("", "0", "false", "no", "off")
+
+
+def select_kernels(forced: bool = False,
+                   problem: Callable[[str], str | None] = vector_problem,
+                   ) -> tuple[Kernels, dict[str, str]]:
+    """The kernels to use, name by name, and the names given the portable ones with the
+    reason: all portable where ``forced``, else the vector ones of each group (``"blocks"``,
+    ``"tuning"``) for which ``problem`` (:func:`vector_problem`) gives ``None``; a
+    :class:`RuntimeWarning` names those replaced after a probe failed. What the module binds
+    at import (:data:`KERNELS`, :data:`FALLBACK`)."""
+    fallback: dict[str, str] = {}
+    for group, names in (("blocks", _BLOCKS), ("tuning", ("tune_gathers",))):
+        why = f"{PORTABLE_ENV} is set" if forced else problem(group)
+        if why is not None:
+            fallback.update(dict.fromkeys(names, why))
+    if fallback and not forced:
+        warnings.warn(f"varsph.simd: the hand-written vector code does not build or differs "
+                      f"with this numba/llvmlite (numba {nb.__version__}); the portable code is "
+                      f"used for {', '.join(fallback)} (the same results, slower): "
+                      f"{'; '.join(sorted(set(fallback.values())))}", RuntimeWarning,
+                      stacklevel=2)
+    chosen = {k: getattr(PORTABLE if k in fallback else VECTOR, k) for k in Kernels._fields}
+    return Kernels(**chosen), fallback
+
+
+KERNELS, FALLBACK = select_kernels(portable_forced())
+"""``KERNELS``: the implementation in use, name by name (:data:`VECTOR` where it builds and
+:data:`PORTABLE_ENV` is not set, else :data:`PORTABLE`); ``FALLBACK``: the names bound to the
+portable implementation, each with the reason (empty where all are the vector ones)."""
+
+neighbours8 = KERNELS.neighbours8
+neighbours8_packed = KERNELS.neighbours8_packed
+neighbours8_unshifted = KERNELS.neighbours8_unshifted
+compress8 = KERNELS.compress8
+compress8_packed = KERNELS.compress8_packed
+tune_gathers = KERNELS.tune_gathers
