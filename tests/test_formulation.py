@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from _helpers import REFERENCES, random_set
 
-from varsph.newtonian import momentum_energy_term
+import varsph
 from varsph.smoothing import constraint_residual
 
 DIMS = [1, 2, 3]
@@ -94,24 +94,39 @@ def test_T4_force_is_minus_gradient_of_hamiltonian(reference, d, fixed_h):
     assert worst <= 1e-6
 
 
+@pytest.mark.parametrize("reference, dissipation", [("mass", False), ("energy", True)])
 @pytest.mark.parametrize("d", DIMS)
-def test_T2_pair_term_antisymmetric_bit_for_bit(d):
-    """The force written to b is exactly minus the force written to a, whichever is first."""
-    rng = np.random.default_rng(1)
-    n = 2
-    props = np.ascontiguousarray(rng.uniform(0.5, 1.5, (n, 5 + d)))
-    H = np.array([1.0, 1.3])
-    ipar = np.array([0, d], dtype=np.int64)
-    for _ in range(50):
-        dx = rng.normal(size=d) * 0.3
+def test_T2_production_pair_forces_are_opposite_to_rounding(d, reference, dissipation):
+    """Two particles, each the other's only neighbour (fixed H): the production force pass
+    gives the pair's force on ``a`` (computed from ``a``'s side) and on ``b`` (from ``b``'s).
+
+    Each side evaluates the same symmetric expressions (SPEC §5 and §7) in its own order: the
+    pass is compiled with fast-math flags (contraction into fused multiply-adds, reassociation),
+    so the two forces are opposite to rounding, not bit for bit. With psi = 0 (fixed H) the
+    terms of ``Q_a g_a + Q_b g_b`` (and of the viscosity) have one sign, so no cancellation
+    magnifies it: ``|F_a + F_b| <= 8 eps |F_a|`` (measured: at most 1.6 eps). ``F_b`` from ``b``'s
+    own H differing from ``a``'s, or equal (the pass's equal-H variant)."""
+    rng = np.random.default_rng(11 + d)
+    eps = np.finfo(np.float64).eps
+    worst = 0.0
+    for trial in range(24):
+        dx = rng.normal(size=d)
+        dx *= rng.uniform(0.2, 0.9) / np.linalg.norm(dx)
+        a = 0.1 * rng.normal(size=d)
+        pos = np.array([a, a + dx])
         r = float(np.linalg.norm(dx))
-        oa, ob = np.zeros(d + 1), np.zeros(d + 1)
-        momentum_energy_term(dx, r, 0, 1, H, props, np.zeros(1), ipar, oa, ob)
-        assert np.array_equal(oa[:d], -ob[:d])
-        ra, rb = np.zeros(d + 1), np.zeros(d + 1)
-        momentum_energy_term(-dx, r, 1, 0, H, props, np.zeros(1), ipar, ra, rb)
-        assert np.array_equal(ra[:d], ob[:d])
-        assert np.array_equal(rb[:d], oa[:d])
+        H = np.full(2, 1.5 * r) if trial % 3 == 0 else r * rng.uniform(1.05, 1.9, 2)
+        sim = varsph.Simulation.from_arrays(pos, rng.normal(0.0, 0.5, (2, d)),
+                                            rng.uniform(0.5, 1.5, 2), rng.uniform(0.5, 1.5, 2),
+                                            dimension=d, reference=reference, fixed_h=True,
+                                            smoothing_length=H, dissipation=dissipation)
+        if dissipation:
+            sim.state.alpha = rng.uniform(0.1, 1.0, 2)
+            sim.invalidate()
+        F, _ = forces(sim)
+        assert np.abs(F[0]).max() > 0.0
+        worst = max(worst, float(np.abs(F[0] + F[1]).max() / np.abs(F[0]).max()))
+    assert worst <= 8.0 * eps, f"{worst / eps:.2f} eps"
 
 
 def test_step_rates_do_not_depend_on_the_thread_count():
@@ -210,7 +225,10 @@ def test_kernel_sums_with_one_weight_array_equal_two(derivatives, with_active):
 def test_kernel_sums_with_uniform_weights_read_the_slots_own(derivatives, weights, monkeypatch):
     """Where every weight has one value (``smoothing._UNIFORM``), ``list_sums`` reads the
     slot's own weights for its neighbours': the flag is passed exactly then (not where one
-    weight varies), and the sums equal, bit for bit, those of the pass that gathers them."""
+    weight varies), and the sums equal those of the pass that gathers them to rounding. The two
+    are differently compiled loops under fast-math flags (reassociation, contraction): bit for
+    bit on one instruction set (AVX-512), not on another (AVX2), so the bound is 1e-14 of each
+    column's largest value."""
     from varsph import smoothing
     from varsph.domain import Domain
     from varsph.neighbours import NeighbourLists
@@ -235,7 +253,8 @@ def test_kernel_sums_with_uniform_weights_read_the_slots_own(derivatives, weight
     monkeypatch.setattr(smoothing, "uniform", lambda a: False)
     gathered = smoothing.list_sums(lists, H, z, x, 0, 3, derivatives=derivatives)
     assert [bool(o & smoothing._UNIFORM) for o in opts] == [weights != "x varies", False]
-    assert np.array_equal(got, gathered)
+    scale = np.abs(gathered).max(axis=0)
+    assert (np.abs(got - gathered).max(axis=0) <= 1e-14 * scale).all()
     assert np.abs(got[:, 0]).min() > 0.0
 
 

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 from test_relativistic import sr_random_set
 
-from varsph.dissipation import Dissipation, dissipation_term, sr_dissipation_term, sr_props_table
+from varsph.dissipation import Dissipation, dissipation_pair, sr_dissipation_term, sr_props_table
 from varsph.domain import Domain
 from varsph.eos import SRIdealGas
 from varsph.errors import ConfigError
 from varsph.integrators import SRHeun, SRLeapfrog, sr_integrator
+from varsph.kernels import kernel_F
 from varsph.relativistic import RelativisticFormulation, SRState
 
 NO_DISSIPATION = Dissipation(alpha_min=0.0, alpha_max=0.0, switch=False, alpha_u=0.0)
@@ -181,13 +182,17 @@ def test_nr_limit_of_the_pair_term():
         alpha = rng.uniform(0.1, 1.0, 2)
         w = 1.0 + G * u
         sr = sr_props_table(nu, N, w, P, N * w, c, u, alpha, v)
-        nr = np.ascontiguousarray(np.column_stack([nu, N, c, P, u, alpha, v]))
         dx = rng.normal(size=d) * 0.4
         r = float(np.linalg.norm(dx))
         sa, sb = np.zeros(d + 3), np.zeros(d + 3)
         sr_dissipation_term(dx, r, 0, 1, H, sr, np.array([1.0]), ipar, sa, sb)
-        na, nb = np.zeros(d + 2), np.zeros(d + 2)
-        dissipation_term(dx, r, 0, 1, H, nr, np.array([1.0]), ipar, na, nb)
+        # the Newtonian pair (the function the production force pass inlines), rho = N, m = nu:
+        # force on a -fv r_ab, m_a du_a/dt from viscosity `heat`, from conduction `q`
+        Fbar = 0.5 * (kernel_F(r, H[0], 0, d) + kernel_F(r, H[1], 0, d))
+        fv, heat, q = dissipation_pair(r, 1.0 / r, (v[0] - v[1]) @ dx, Fbar, nu[0] * nu[1],
+                                       0.5 * (N[0] + N[1]), 0.5 * (alpha[0] + alpha[1]),
+                                       c[0] + c[1], P[0] - P[1], u[0] - u[1], 1.0)
+        na = np.concatenate([-fv * dx, [heat, q]])
         assert sa[d + 2] == pytest.approx(na[d + 1], rel=1e-6)  # conduction
         vr = (v[0] - v[1]) @ dx / r
         if vr >= 0.0:

@@ -54,9 +54,6 @@ from .errors import ConfigError
 from .kernels import kernel_F
 from .loops import TERM_SIG
 
-# Columns of the per-particle table of the dissipation term.
-_M, _RHO, _C, _P, _U, _ALPHA, _V = 0, 1, 2, 3, 4, 5, 6
-
 
 @nb.njit(cache=True, inline="always")
 def dissipation_pair(r, inv_r, vr, Fbar, mm, rho_ab, alpha_ab, c_sum, dP, du, alpha_u,
@@ -82,32 +79,6 @@ def dissipation_pair(r, inv_r, vr, Fbar, mm, rho_ab, alpha_ab, c_sum, dP, du, al
         v_u = np.sqrt(abs(dP) * i_rho)
         q = mm * 0.5 * alpha_u * v_u * du * i_rho * Fbar * r
     return fv, heat, q
-
-
-@nb.njit(TERM_SIG, cache=True)
-def dissipation_term(dx, r, i, j, H, props, par, ipar, out_a, out_b):
-    """Viscous force (d components), then ``m du/dt`` from viscosity and from conduction."""
-    kid = ipar[0]
-    d = ipar[1]
-    if r <= 0.0:
-        return
-    Fbar = 0.5 * (kernel_F(r, H[i], kid, d) + kernel_F(r, H[j], kid, d))
-    vr = 0.0  # v_ab . r_ab
-    for k in range(d):
-        vr += (props[i, _V + k] - props[j, _V + k]) * dx[k]
-    fv, heat, q = dissipation_pair(r, 1.0 / max(r, 1e-300), vr, Fbar, props[i, _M] * props[j, _M],
-                                   0.5 * (props[i, _RHO] + props[j, _RHO]),
-                                   0.5 * (props[i, _ALPHA] + props[j, _ALPHA]),
-                                   props[i, _C] + props[j, _C], props[i, _P] - props[j, _P],
-                                   props[i, _U] - props[j, _U], par[0])
-    for k in range(d):
-        f = -fv * dx[k]
-        out_a[k] = f
-        out_b[k] = -f
-    out_a[d] = heat
-    out_b[d] = heat
-    out_a[d + 1] = q
-    out_b[d + 1] = -q
 
 
 @dataclass(frozen=True)
@@ -161,11 +132,6 @@ class Dissipation:
     def to_dict(self) -> dict:
         return {"alpha_min": self.alpha_min, "alpha_max": self.alpha_max, "switch": self.switch,
                 "alpha_u": self.alpha_u, "decay": self.decay}
-
-
-def props_table(masses, rho, c, P, u, alpha, velocities) -> np.ndarray:
-    """The per-particle table :func:`dissipation_term` reads."""
-    return np.ascontiguousarray(np.column_stack([masses, rho, c, P, u, alpha, velocities]))
 
 
 # --------------------------------------------------------------------------------------------
