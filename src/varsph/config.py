@@ -32,6 +32,7 @@ from typing import Any
 from . import problems
 from .errors import ConfigError, unknown_name
 from .problems._base import COMMON, Problem, coerce
+from .simulation import set_run_config_resolver
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -335,6 +336,18 @@ def load(path: str | Path | None = None, overrides: Mapping[str, Any] | None = N
     """Read ``path`` (or nothing) and resolve it with ``overrides``; see :func:`resolve`."""
     doc = read_toml(path) if path is not None else {}
     return resolve(doc, overrides, problem)
+
+
+def problem_sections(problem: str, params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """The configuration-file sections of ``problem`` built with the flat parameters ``params``
+    (what :meth:`Simulation.config` stores as ``run_config`` for a problem built from Python);
+    raises :class:`ConfigError` as :func:`resolve` does."""
+    return resolve(overrides=params, problem=problem).to_dict()
+
+
+# Simulation.config() needs this module's resolution, but this module sits above the simulation
+# (through the problems), so the simulation is handed the function instead of importing it.
+set_run_config_resolver(problem_sections)
 
 
 # ---------------------------------------------------------------------------- writing TOML

@@ -16,24 +16,17 @@ from typing import Any
 
 import numpy as np
 
+from .diagnostics import totals
 from .dissipation import Dissipation
 from .domain import Domain
 from .eos import ConformalGas, SRIdealGas
 from .errors import ConfigError, StateError
-from .integrators import approach_timestep
+from .integrators import approach_timestep, sr_integrator
 from .relativistic import DUAL_ENERGY_ETA, RelativisticFormulation, SRRates, SRState
-from .simulation import Simulation, dissipation_settings
+from .simulation import Simulation, _as_array, dissipation_settings, estimate_smoothing_length
 
 
-def _integrator_for(form: RelativisticFormulation):
-    from . import integrators
-
-    if hasattr(integrators, "sr_integrator"):
-        return integrators.sr_integrator(form)
-    return integrators.SRLeapfrog()
-
-
-class RelativisticSimulation(Simulation):
+class RelativisticSimulation(Simulation, regime="relativistic"):
     """A special-relativistic particle system with its formulation and integrator.
 
     Build one with :meth:`from_primitives` or a problem's ``build`` (``sr_shock_tube``, ...).
@@ -44,7 +37,7 @@ class RelativisticSimulation(Simulation):
     def __init__(self, domain: Domain, formulation: RelativisticFormulation, state: SRState,
                  ids: np.ndarray | None = None, *, courant: float = 0.3, dt: float | None = None,
                  parameters: dict[str, Any] | None = None) -> None:
-        self._setup(domain, formulation, state, _integrator_for(formulation), courant, dt, parameters)
+        self._setup(domain, formulation, state, sr_integrator(formulation), courant, dt, parameters)
         self._ids = np.arange(state.nu.size, dtype=np.int64) if ids is None else np.asarray(ids, np.int64)
         self._rates: SRRates | None = None
         """Rates evaluated at the current state (cleared by every step)."""
@@ -98,8 +91,6 @@ class RelativisticSimulation(Simulation):
             state then also carries ``K``. ``None``: ``DUAL_ENERGY_ETA`` (1e-3) for the Gamma-law
             gas with dissipation, off otherwise; ``0`` turns it off (energy form everywhere).
         """
-        from .simulation import _as_array, estimate_smoothing_length
-
         domain = Domain(dimension, box=box, periodic=periodic)
         dissipation = dissipation_settings(dissipation)
         eos = SRIdealGas(gamma) if base == "baryon" else ConformalGas(*(() if f is None else (f,)))
@@ -309,8 +300,6 @@ class RelativisticSimulation(Simulation):
         """Totals in the layout of :func:`varsph.diagnostics.totals`: ``mass = sum nu``,
         ``momentum = sum nu S``, angular momentum ``sum nu r x S``, ``total = sum nu (e - 1)``
         (Gamma-law; ``sum nu e`` conformal), ``kinetic = sum nu (gamma - 1)``, ``internal`` the rest."""
-        from .diagnostics import totals
-
         s = self.state
         r = self.rates()
         # momenta and angular momenta of p = nu S (totals() with "velocities" S, "masses" nu)

@@ -4,18 +4,21 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .diagnostics import DiagnosticsLog, Monitor, totals
 from .dissipation import Dissipation
 from .domain import Domain
 from .errors import ConfigError, ConservationError, ConvergenceError, StateError, VarsphError
 from .integrators import Leapfrog, cfl_timestep
+from .io import read_restart, write_snapshot
 from .loops import displaced, permute_rows_in_place
 from .newtonian import NewtonianFormulation, Rates
+from .progress import Progress
+from .smoothing import resum
 from .state import State, validate_arrays
 from .threads import threads_for
 
@@ -34,6 +37,24 @@ _REORDER_WINDOW = 64
 """Places (array rows) a particle may lie from its place in the cell order before it counts as
 out of order (:attr:`Simulation.keep_cell_order`)."""
 
+RunConfigResolver = Callable[[str, dict[str, Any]], dict[str, Any]]
+"""``resolver(problem, parameters) -> sections``: the configuration-file sections of the problem
+called ``problem`` built with ``parameters`` (raises a :class:`VarsphError` when it cannot)."""
+
+_run_config_resolver: RunConfigResolver | None = None
+
+
+def set_run_config_resolver(resolver: RunConfigResolver | None) -> None:
+    """Give :meth:`Simulation.config` the resolver of a problem's configuration-file sections.
+
+    :mod:`varsph.config` registers :func:`varsph.config.problem_sections` when it is imported,
+    and the package imports it, so the resolver is always set. It is handed in rather than
+    imported here because :mod:`varsph.config` sits above this module (it reads the problems,
+    which build simulations): see ``docs/architecture.md``, "Module dependencies".
+    """
+    global _run_config_resolver
+    _run_config_resolver = resolver
+
 
 class Simulation:
     """A particle system with its formulation and time integrator.
@@ -50,6 +71,26 @@ class Simulation:
     given; :meth:`sort_particles` sorts now. A ``State`` handed to the constructor belongs to
     the simulation from then on: keeping the order permutes its arrays in place.
     """
+
+    regime: ClassVar[str] = "newtonian"
+    """The ``regime`` of the formulation (``formulation.to_dict()["regime"]``) this class runs."""
+
+    _regimes: ClassVar[dict[str, type[Simulation]]] = {}
+    """regime -> the subclass that rebuilds its snapshots (:meth:`from_snapshot`); this class
+    rebuilds the ``"newtonian"`` ones and those of a regime not registered."""
+
+    def __init_subclass__(cls, *, regime: str | None = None, **kwargs: Any) -> None:
+        """Register a subclass that declares a ``regime`` for :meth:`from_snapshot`.
+
+        A subclass for another regime declares it, ``class RelativisticSimulation(Simulation,
+        regime="relativistic")``, and implements ``_from_restart``: :meth:`from_snapshot` then
+        rebuilds the snapshots whose formulation names that regime as that class. (The base
+        class does not import its subclasses: they register themselves.)
+        """
+        super().__init_subclass__(**kwargs)
+        if regime is not None:
+            cls.regime = regime
+            Simulation._regimes[regime] = cls
 
     def __init__(self, domain: Domain, formulation: NewtonianFormulation, state: State, *,
                  courant: float = 0.3, dt: float | None = None,
@@ -384,8 +425,6 @@ class Simulation:
         (non-finite values, negative density or pressure, an unconverged solve) stops the run after
         writing the last good state to ``last_good.h5``.
         """
-        from .progress import Progress
-
         t0 = self.state.time
         try:
             t_end = float(t_end)
@@ -477,8 +516,6 @@ class Simulation:
         return guess
 
     def _write_snapshot(self, path: Path, index: int | None = None) -> Path:
-        from .io import write_snapshot
-
         guess = self._sync()
         if self._run_info is not None and index is not None:
             self._run_info["index"] = index
@@ -511,30 +548,14 @@ class Simulation:
         and the diagnostics log, and gives particle data bit-identical to the uninterrupted run
         (same machine, same number of threads).
         """
-        from .io import read_restart
-
         data = read_restart(path)
         cfg = data["config"]
         domain = _domain_from_config(cfg["domain"])
-        f = cfg["formulation"]
-        if f.get("regime", "newtonian") == "relativistic":
-            from .relativistic_simulation import RelativisticSimulation
-
-            sim: Simulation = RelativisticSimulation._from_restart(data, domain)
-        else:
-            diss = None if f["dissipation"] is None else Dissipation(**f["dissipation"])
-            form = NewtonianFormulation(kernel=f["kernel"], dimension=domain.dimension,
-                                        reference=f["reference"], gamma=f["gamma"], eta=f["eta"],
-                                        h_tolerance=f["h_tolerance"], fixed_h=f["fixed_h"],
-                                        dissipation=diss)
-            g, rs = data["fields"], data["restart"]
-            state = State(positions=g["Coordinates"], velocities=g["Velocities"], masses=g["Masses"],
-                          thermal=g["ThermalVariable"], smoothing_length=rs["SmoothingLength"],
-                          ids=g["ParticleIDs"], time=data["time"], step=data["step"],
-                          alpha=rs.get("Alpha"))
-            integ = cfg["integrator"]
-            sim = cls(domain, form, state, courant=integ["courant"], dt=integ["dt"],
-                      parameters=cfg.get("parameters"))
+        regime = cfg["formulation"].get("regime", "newtonian")
+        # the class of the snapshot's regime (registered by __init_subclass__; varsph/__init__
+        # imports every regime's module), or ``cls`` itself when it runs that regime
+        kind = cls if cls.regime == regime else Simulation._regimes.get(regime, Simulation)
+        sim = kind._from_restart(data, domain)
         sim.run_config = cfg.get("run_config")
         sim._resume = data["run"]
         rows = None
@@ -544,19 +565,37 @@ class Simulation:
         sim.log.restore(data["log_reference"], rows)
         return sim
 
+    @classmethod
+    def _from_restart(cls, data: dict[str, Any], domain: Domain) -> Simulation:
+        """The simulation stored in ``data`` (:func:`varsph.io.read_restart`) on ``domain``."""
+        cfg = data["config"]
+        f = cfg["formulation"]
+        diss = None if f["dissipation"] is None else Dissipation(**f["dissipation"])
+        form = NewtonianFormulation(kernel=f["kernel"], dimension=domain.dimension,
+                                    reference=f["reference"], gamma=f["gamma"], eta=f["eta"],
+                                    h_tolerance=f["h_tolerance"], fixed_h=f["fixed_h"],
+                                    dissipation=diss)
+        g, rs = data["fields"], data["restart"]
+        state = State(positions=g["Coordinates"], velocities=g["Velocities"], masses=g["Masses"],
+                      thermal=g["ThermalVariable"], smoothing_length=rs["SmoothingLength"],
+                      ids=g["ParticleIDs"], time=data["time"], step=data["step"],
+                      alpha=rs.get("Alpha"))
+        integ = cfg["integrator"]
+        return cls(domain, form, state, courant=integ["courant"], dt=integ["dt"],
+                   parameters=cfg.get("parameters"))
+
     def config(self) -> dict[str, Any]:
         """The full resolved configuration (formulation, domain, integrator, problem parameters).
 
         ``run_config`` holds the configuration-file sections (:mod:`varsph.config`): the ones the
         run was started with, or, for a problem built from Python, its parameters resolved.
         """
-        if self.run_config is None and self.parameters.get("problem") is not None:
-            from . import config as _config
-
+        resolver = _run_config_resolver  # (set_run_config_resolver)
+        if self.run_config is None and self.parameters.get("problem") is not None \
+                and resolver is not None:
             try:
                 params = {k: v for k, v in self.parameters.items() if k != "problem"}
-                self.run_config = _config.resolve(overrides=params,
-                                                  problem=self.parameters["problem"]).to_dict()
+                self.run_config = resolver(self.parameters["problem"], params)
             except VarsphError:
                 pass
         return {
@@ -625,8 +664,6 @@ def initial_entropy(domain: Domain, form: NewtonianFormulation, pos: np.ndarray,
     # Pressure-entropy: x = m A^(1/gamma) with A = (gamma-1) u / rho^(gamma-1) and rho = m y(x) / x,
     # i.e. the fixed point x = (gamma-1) m u y(x)^(1-gamma). H does not depend on x (z = 1).
     # Iterate in log x with relaxation 1/gamma, which removes the slowest (uniform) error mode.
-    from .smoothing import resum
-
     g = eos.gamma
     x = m * A ** (1.0 / g)
     for _ in range(max_iter):
