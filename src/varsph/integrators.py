@@ -4,22 +4,46 @@ for dissipative SR runs in the energy form (:class:`SRHeun`); :func:`sr_integrat
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numba as nb
 import numpy as np
 
 from .domain import Domain
-from .errors import ConfigError
+from .errors import ConfigError, ConvergenceError
 from .loops import MAX, TERM_SIG, pair_reduce
 from .threads import n_threads
 
 if TYPE_CHECKING:  # pragma: no cover
+    from .newtonian import NewtonianFormulation, Rates
     from .relativistic import RelativisticFormulation, SRRates, SRState
-    from .simulation import Simulation
+    from .state import State
 
 
-def cfl_timestep(sim: Simulation, courant: float) -> float:
+class Stepped(Protocol):
+    """What :class:`Leapfrog` and :func:`cfl_timestep` use of the simulation they advance
+    (:class:`varsph.simulation.Simulation` is one). Spelled out here so that this module needs
+    nothing from the simulation module, which sits above it."""
+
+    domain: Domain
+    formulation: NewtonianFormulation
+    state: State
+
+    def _rates_for_step(self) -> Rates:
+        """The rates the step starts from (evaluated if not at hand)."""
+
+    def _evaluate(self, velocities: np.ndarray | None = None, thermal: np.ndarray | None = None,
+                  alpha: np.ndarray | None = None, smoothing=None) -> Rates:
+        """The rates at the current positions, other fields optionally overridden."""
+
+    def _set_step_rates(self, rates: Rates | None, kind: str = "exact") -> None:
+        """Store the rates the next step starts from and what they are exact for."""
+
+    def _check_thermal(self, values: np.ndarray | None = None, what: str = "") -> None:
+        """Raise :class:`~varsph.errors.StateError` on a non-positive thermal value."""
+
+
+def cfl_timestep(sim: Stepped, courant: float) -> float:
     """``dt = C min_a H_a / v_dt_a``, also ``dt <= 0.25 min_a sqrt(H_a / |a_a|)`` (SPEC §8)."""
     rates = sim._rates_for_step()
     vdt = sim.formulation.signal_speed(sim.domain, sim.state.positions, sim.state.velocities, rates)
@@ -80,7 +104,7 @@ class Leapfrog:
 
     name = "leapfrog"
 
-    def step(self, sim: Simulation, dt: float) -> None:
+    def step(self, sim: Stepped, dt: float) -> None:
         """Advance ``sim`` by ``dt`` in place."""
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ConfigError(f"time step must be positive and finite, got {dt!r}")
@@ -91,7 +115,7 @@ class Leapfrog:
             self._predictor(sim, dt)
 
     @staticmethod
-    def _drift(sim: Simulation, dt: float, velocities: np.ndarray, div_v: np.ndarray) -> None:
+    def _drift(sim: Stepped, dt: float, velocities: np.ndarray, div_v: np.ndarray) -> None:
         s = sim.state
         positions = s.positions + dt * velocities
         sim.domain.wrap(positions)
@@ -103,7 +127,7 @@ class Leapfrog:
             # (Only the guess: the solve converges to the same root, in fewer Newton steps.)
             s.smoothing_length = s.smoothing_length * np.exp(dt * div_v / sim.domain.dimension)
 
-    def _symplectic(self, sim: Simulation, dt: float) -> None:
+    def _symplectic(self, sim: Stepped, dt: float) -> None:
         s = sim.state
         r0 = sim._rates_for_step()
         s.velocities = s.velocities + 0.5 * dt * r0.acceleration
@@ -115,7 +139,7 @@ class Leapfrog:
         # The accelerations depend on positions only and stay valid for the next step.
         sim._set_step_rates(r1, "stale_velocities")
 
-    def _predictor(self, sim: Simulation, dt: float) -> None:
+    def _predictor(self, sim: Stepped, dt: float) -> None:
         s = sim.state
         diss = sim.formulation.dissipation
         r0 = sim._rates_for_step()
@@ -193,8 +217,6 @@ class SRLeapfrog:
             if change >= prev and change <= 1e-10 * scale:  # stagnated at rounding level
                 return X, it
             prev = change
-        from .errors import ConvergenceError
-
         raise ConvergenceError(f"SR leapfrog {what} fixed point did not converge in {self.max_iter} "
                                f"iterations (last relative change {prev / scale:.3g}); reduce dt")
 

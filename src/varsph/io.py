@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import StateError
+from .errors import ConfigError, StateError
 
 if TYPE_CHECKING:  # pragma: no cover
     from .simulation import Simulation
@@ -113,8 +113,6 @@ def read_restart(path: str | Path) -> dict[str, Any]:
     point (no ``Restart`` group) and :class:`ConfigError` when it cannot be read.
     """
     import h5py  # (imported when used)
-
-    from .errors import ConfigError
 
     path = Path(path)
     try:
