@@ -24,13 +24,13 @@ from .dissipation import Dissipation, dissipation_pair
 from .domain import Domain
 from .eos import IdealGas
 from .errors import ConfigError, StateError
-from .kernels import NORM, Kernel, kernel_F, w_dwq_iq
+from .kernels import H_OVER_HDA, NORM, Kernel, kernel_F, w_dwq_iq
 from .loops import FAST, TERM_SIG, float_bits, gather_with, put_table, scatter_rows, uniform
 from .memory import release_free_memory
 from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
 from .simd import wide_vectors
-from .smoothing import Smoothing, check_settings, fixed_smoothing, solve_smoothing_length
+from .smoothing import Smoothing, check_settings, fixed_smoothing, resum, solve_smoothing_length
 from .threads import n_threads
 
 # Columns of the per-particle table handed to the pair terms.
@@ -421,8 +421,6 @@ class NewtonianFormulation:
         x, z = self.weights(masses, thermal, None)
         y = smoothing.y
         if self.reference.name == "entropy":  # x depends on A: recompute y at the same H
-            from .smoothing import resum
-
             y = resum(smoothing, x, z, self.kernel.id, self.dimension, fixed=True).y
         return self.thermodynamics(masses, x, y, thermal)[2]
 
@@ -453,8 +451,6 @@ class NewtonianFormulation:
 
 def default_eta(kernel: Kernel) -> float:
     """``eta_H = 2.4`` for M4, scaled by ``H / h_DA`` for other kernels (equal resolution, SPEC §3.2)."""
-    from .kernels import H_OVER_HDA
-
     d = kernel.dimension
     return 2.4 * float(H_OVER_HDA[kernel.id, d - 1] / H_OVER_HDA[0, d - 1])
 

@@ -38,6 +38,7 @@ from .eos import ConformalGas, SRIdealGas, conformal_temperature, sr_ideal_entha
 from .errors import ConfigError, ConvergenceError, StateError, unknown_name
 from .kernels import Kernel, kernel_F
 from .loops import MAX, SUM, TERM_SIG, pair_reduce
+from .newtonian import default_eta
 from .reference import SRReference, get_sr_reference
 from .smoothing import Smoothing, check_settings, fixed_smoothing, resum, solve_smoothing_length
 from .threads import SERIAL_BELOW, n_threads, threads_for
@@ -960,8 +961,6 @@ class RelativisticFormulation:
                  reference: str = "base", eos: SREos | None = None, eta: float | None = None,
                  h_tolerance: float = 1e-10, fixed_h: bool = False,
                  dissipation: Dissipation | None = None, dual_energy: float = 0.0) -> None:
-        from .newtonian import default_eta
-
         self.kernel = Kernel(kernel, dimension)
         self.dimension = self.kernel.dimension
         key = str(base).strip().lower()

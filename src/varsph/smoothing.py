@@ -21,7 +21,7 @@ import numpy as np
 
 from . import memory
 from .domain import Domain
-from .errors import ConvergenceError, StateError
+from .errors import ConfigError, ConvergenceError, StateError
 from .kernels import NORM, kernel_all, w_qdw
 from .loops import FAST, gather_with, put_table, scatter_rows, take_rows, uniform
 from .neighbours import NeighbourLists, cell_order
@@ -291,9 +291,6 @@ def check_settings(kernel, eta: float, h_tolerance: float) -> tuple[float, float
     """Validated ``(eta, h_tolerance)`` of the H constraint (SPEC §3.2) for a
     :class:`~varsph.kernels.Kernel`: ``eta**d`` must exceed the self contribution
     ``C_d w(0)`` and ``0 < h_tolerance < 1e-3``; raises :class:`~varsph.errors.ConfigError`."""
-    from .errors import ConfigError
-    from .kernels import NORM
-
     eta_f = float(eta)
     w0 = {0: 0.5, 1: 22.0 / 81.0, 2: 1.0, 3: 1.0, 4: 1.0}[kernel.id]  # w(0)
     if not np.isfinite(eta_f) or eta_f**kernel.dimension <= NORM[kernel.id, kernel.dimension - 1] * w0:
