@@ -15,11 +15,13 @@ from typing import TYPE_CHECKING, Any
 import numba as nb
 import numpy as np
 
-from .errors import ConfigError
+from . import problems
+from .diagnostics import DiagnosticsLog
+from .errors import ConfigError, unknown_name
+from .io import Snapshot, load
 from .kernels import kernel_all, kernel_id
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .io import Snapshot
     from .simulation import Simulation
 
 FIELD_ALIASES = {
@@ -60,8 +62,6 @@ class _Frame:
         key = FIELD_ALIASES.get(name, name)
         if key not in self.fields:
             known = sorted([*FIELD_ALIASES, "velocity", "speed", "velocity_x", "velocity_y", "velocity_z"])
-            from .errors import unknown_name
-
             raise unknown_name("field", name, known)
         return self.fields[key]
 
@@ -163,8 +163,6 @@ def interpolate_map(frame: _Frame, values: np.ndarray, resolution: int = 200,
 
 def _exact_1d(frame: _Frame, x: np.ndarray) -> dict[str, np.ndarray] | None:
     """The problem's exact 1-D solution at ``x``, if it has one."""
-    from . import problems
-
     name = frame.parameters.get("problem")
     if name not in problems.available() or frame.dimension != 1:
         return None
@@ -237,8 +235,6 @@ def plot_snapshot(snapshot: str | Path | Snapshot, path: str | Path | None = Non
     ``fields``: names from :data:`FIELD_ALIASES`, ``velocity``, ``speed`` or ``velocity_x/y/z``.
     ``resolution``: grid points along the longer side of a map; ``z``: height of a 3-D slice.
     """
-    from .io import Snapshot, load
-
     snap = snapshot if isinstance(snapshot, Snapshot) else load(snapshot)
     out = Path(path) if path is not None else snap.path.with_suffix(".png")
     return _plot_frame(_frame_from_snapshot(snap), out, fields, None, resolution, z)
@@ -250,8 +246,6 @@ def plot_diagnostics(run_dir: str | Path, path: str | Path | None = None) -> Pat
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from .diagnostics import DiagnosticsLog
 
     run_dir = Path(run_dir)
     csv_path = run_dir / "diagnostics.csv" if run_dir.is_dir() else run_dir

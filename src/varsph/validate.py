@@ -17,7 +17,18 @@ from typing import Any
 import numpy as np
 
 from . import problems
-from .errors import unknown_name
+from ._version import __version__
+from .errors import VarsphError, unknown_name
+from .exact import gresho_velocity, sedov_shock_radius, sedov_solution
+from .problems.acoustic_wave import measure_sound_speed
+from .problems.gresho import azimuthal_velocity, l1_vphi
+from .problems.kelvin_helmholtz import growth_curve, growth_time
+from .problems.sedov import default_t_end, shock_radius
+from .problems.shock_tube import exact_profiles, l1_errors
+from .problems.square import run_and_measure
+from .problems.sr_acoustic_wave import measure_sound_speed as sr_measure_sound_speed
+from .problems.sr_shock_tube import exact_mirrored, measure_wall, shell_peak
+from .problems.sr_shock_tube import l1_errors as sr_l1_errors
 
 
 @dataclass
@@ -74,8 +85,6 @@ def _convergence_figure(path: Path, title: str, n_eff, series: dict[str, list[fl
 
 # ----------------------------------------------------------------------------- shock tube
 def validate_shock_tube(mode: str, out: Path) -> Section:
-    from .problems.shock_tube import exact_profiles, l1_errors
-
     sec = Section("shock_tube (Sod, M4, equal-mass particles, t = 0.2)")
     res = [200, 400, 800] if mode == "quick" else [200, 400, 800, 1600, 3200]
     rows, last = [], None
@@ -129,8 +138,6 @@ def validate_shock_tube(mode: str, out: Path) -> Section:
 
 # ----------------------------------------------------------------------------- acoustic wave
 def validate_acoustic_wave(mode: str, out: Path) -> Section:
-    from .problems.acoustic_wave import measure_sound_speed
-
     sec = Section("acoustic_wave (1-D, M4, amplitude 1e-4; L1(v) at a quarter period)")
     res = [32, 64, 128] if mode == "quick" else [32, 64, 128, 256, 512]
     rows = []
@@ -155,9 +162,6 @@ def validate_acoustic_wave(mode: str, out: Path) -> Section:
 
 # ----------------------------------------------------------------------------- sedov
 def validate_sedov(mode: str, out: Path) -> Section:
-    from .exact import sedov_shock_radius, sedov_solution
-    from .problems.sedov import shock_radius
-
     sec = Section("sedov (M4, cubic lattice, E = 1, gamma = 5/3)")
     cases = [(2, 32), (2, 64), (2, 100)] if mode == "quick" else \
         [(2, 64), (2, 100), (2, 200), (3, 24), (3, 32), (3, 40), (3, 64)]
@@ -165,8 +169,6 @@ def validate_sedov(mode: str, out: Path) -> Section:
     for d, n in cases:
         t0 = time.perf_counter()
         sim = problems.get("sedov").build(dimension=d, n=n)
-        from .problems.sedov import default_t_end
-
         t_end = default_t_end(sim.parameters)
         sim.run(t_end, snapshots=0, diagnostics_every=10)
         Rs = sedov_shock_radius(t_end, gamma=sim.formulation.gamma, dimension=d)
@@ -197,9 +199,6 @@ def validate_sedov(mode: str, out: Path) -> Section:
 
 # ----------------------------------------------------------------------------- gresho
 def validate_gresho(mode: str, out: Path) -> Section:
-    from .exact import gresho_velocity
-    from .problems.gresho import azimuthal_velocity, l1_vphi
-
     sec = Section("gresho (M4, hexagonal lattice, no viscosity, t = 1)")
     res = [24, 32, 48] if mode == "quick" else [32, 64, 128, 256]
     rows, last = [], None
@@ -235,8 +234,6 @@ def validate_gresho(mode: str, out: Path) -> Section:
 
 # ----------------------------------------------------------------------------- Kelvin-Helmholtz
 def validate_kelvin_helmholtz(mode: str, out: Path) -> Section:
-    from .problems.kelvin_helmholtz import growth_curve, growth_time
-
     n, t_end = (32, 1.5) if mode == "quick" else (128, 3.0)
     sec = Section(f"kelvin_helmholtz (McNally et al. 2012, n = {n}, M4, viscosity with switch)")
     plt = _plt()
@@ -264,8 +261,6 @@ def validate_kelvin_helmholtz(mode: str, out: Path) -> Section:
 
 # ----------------------------------------------------------------------------- square
 def validate_square(mode: str, out: Path) -> Section:
-    from .problems.square import run_and_measure
-
     n, t_end = (32, 0.5) if mode == "quick" else (64, 2.0)
     sec = Section(f"square (contact in pressure equilibrium, n = {n}, t = {t_end:g}, static)")
     rows = []
@@ -312,12 +307,10 @@ def _profile_figure(path: Path, title: str, x: np.ndarray, values: dict[str, np.
 
 
 def _sr_tube_run(**params):
-    from .problems.sr_shock_tube import l1_errors, shell_peak
-
     t0 = time.perf_counter()
     sim = problems.get("sr_shock_tube").build(**params)
     sim.run(sim.parameters["t_end"], snapshots=0, diagnostics_every=10)
-    err = l1_errors(sim)
+    err = sr_l1_errors(sim)
     row = {"n_left": params.get("n_left", 1000), "N": sim.state_size, "L1(rho)": err["rho"],
            "L1(v)": err["v"], "L1(P)": err["P"], "shell peak": shell_peak(sim), **_drifts(sim),
            "steps": sim.state.step, "wall s": time.perf_counter() - t0}
@@ -325,8 +318,6 @@ def _sr_tube_run(**params):
 
 
 def _sr_tube_figure(sim, path: Path, title: str) -> Path:
-    from .problems.sr_shock_tube import exact_mirrored
-
     f = sim.snapshot_fields()
     x = f["Coordinates"][:, 0]
     sel = x < 1.0
@@ -372,9 +363,6 @@ def validate_sr_shock_tube(mode: str, out: Path) -> Section:
 
 
 def validate_sr_wall_shock(mode: str, out: Path) -> Section:
-    from .errors import VarsphError
-    from .problems.sr_shock_tube import measure_wall
-
     sec = Section("sr_wall_shock (cold gas, P/rho = 1e-6, hits a wall; jump conditions)")
     W0s = [2.0, 10.0, 30.0, 100.0, 1000.0] if mode == "quick" else [2.0, 10.0, 30.0, 100.0, 150.0, 1e3, 1e4]
     rows = []
@@ -396,14 +384,12 @@ def validate_sr_wall_shock(mode: str, out: Path) -> Section:
 
 
 def validate_sr_acoustic_wave(mode: str, out: Path) -> Section:
-    from .problems.sr_acoustic_wave import measure_sound_speed
-
     sec = Section("sr_acoustic_wave (1-D, M4, amplitude 1e-4, one period): relativistic sound speed")
     rows = []
     for base in ("baryon", "entropy"):
         for n in ([100, 200] if mode == "quick" else [100, 200, 400]):
             sim = problems.get("sr_acoustic_wave").build(n=n, base=base)
-            c, c_s = measure_sound_speed(sim)
+            c, c_s = sr_measure_sound_speed(sim)
             rows.append({"base": base, "n": n, "c_s exact": c_s, "c measured": c, "c/c_s-1": c / c_s - 1,
                          **_drifts(sim)})
     sec.tables.append(("Measured wave speed", rows))
@@ -431,8 +417,6 @@ def _fmt(v: Any) -> str:
 
 def write_report(sections: list[Section], path: Path, mode: str) -> Path:
     """Write the Markdown report with one table per section and its figures."""
-    from . import __version__
-
     lines = [f"# varsph validation report ({mode})", "", f"varsph {__version__}", ""]
     for sec in sections:
         lines += [f"## {sec.title}", ""]

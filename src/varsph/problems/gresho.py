@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..exact import gresho_pressure, gresho_velocity
 from ..simulation import Simulation
 from . import lattice
 from ._base import Problem, check_common, dissipation_from
@@ -26,8 +27,6 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
 
 
 def build(p: dict[str, Any]) -> Simulation:
-    from ..exact import gresho_pressure, gresho_velocity
-
     n = p["n"]
     if n < 16:
         raise ConfigError(f"n must be >= 16 particles per unit length, got {n}")
@@ -59,8 +58,6 @@ def azimuthal_velocity(sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
 
 def l1_vphi(sim: Simulation) -> float:
     """``L1(v_phi) = sum V |v_phi - v_exact| / sum V`` over all particles (VALIDATION.md)."""
-    from ..exact import gresho_velocity
-
     r, vphi = azimuthal_velocity(sim)
     V = sim.state.masses / sim.rates().density
     return float(np.sum(V * np.abs(vphi - gresho_velocity(r))) / np.sum(V))

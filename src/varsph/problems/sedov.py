@@ -14,7 +14,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..exact import sedov_xi0
 from ..kernels import Kernel
+from ..newtonian import default_eta
 from ..simulation import Simulation
 from . import lattice
 from ._base import Problem, check_common, dissipation_from
@@ -36,8 +38,6 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
 
 def default_t_end(p: dict[str, Any], radius: float = 0.3) -> float:
     """Time at which the similarity solution's shock reaches ``radius``."""
-    from ..exact import sedov_xi0
-
     d = p["dimension"]
     xi0 = sedov_xi0(p["gamma"], d)
     return float((radius / xi0) ** ((d + 2) / 2.0) * np.sqrt(p["rho0"] / p["E"]))
@@ -58,8 +58,6 @@ def build(p: dict[str, Any]) -> Simulation:
     u = np.full(N, p["P0"] / ((g - 1.0) * p["rho0"]))
     # deposit E in the central kernel: u_a += E W(r_a, H0) / (m sum_b W(r_b, H0))
     kern = Kernel(p["kernel"], d)
-    from ..newtonian import default_eta
-
     eta = default_eta(kern) if p["eta"] is None else p["eta"]
     H0 = eta / n
     w = kern.W(np.sqrt((pos**2).sum(axis=1)), H0)

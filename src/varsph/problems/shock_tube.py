@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..exact import riemann_solution
 from ..simulation import Simulation
 from ._base import Problem, check_common, dissipation_from
 
@@ -133,8 +134,6 @@ def build(p: dict[str, Any]) -> Simulation:
 
 def exact_profiles(p: dict[str, Any], x: np.ndarray, t: float) -> tuple[np.ndarray, ...]:
     """Exact ``(rho, v, P)`` at tube positions ``x`` in ``[0, 1]`` and time ``t``."""
-    from ..exact import riemann_solution
-
     return riemann_solution(x, t, p["rho_left"], p["v_left"], p["P_left"], p["rho_right"],
                             p["v_right"], p["P_right"], p["gamma"], x0=p["x0"])
 

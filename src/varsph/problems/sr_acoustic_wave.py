@@ -15,7 +15,9 @@ from typing import Any
 
 import numpy as np
 
+from ..eos import ConformalGas
 from ..errors import ConfigError
+from ..relativistic_simulation import RelativisticSimulation
 from ._base import Problem, check_common, dissipation_from
 from .acoustic_wave import fit_wave_speed
 from .sr_shock_tube import SR_COMMON, dual_energy_from
@@ -43,9 +45,6 @@ def sound_speed(p: dict[str, Any]) -> float:
 
 
 def build(p: dict[str, Any]):
-    from ..eos import ConformalGas
-    from ..relativistic_simulation import RelativisticSimulation
-
     check_common(p, positive=("rho0", "P0", "T0", "amplitude"))
     if p["base"] not in ("baryon", "entropy"):
         raise ConfigError(f"base must be 'baryon' or 'entropy', got {p['base']!r}")

@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..exact import sr_riemann_solution, sr_riemann_star
+from ..relativistic_simulation import RelativisticSimulation
 from ._base import Problem, check_common, dissipation_from
 from .shock_tube import _segment
 
@@ -75,8 +77,6 @@ def tube(p: dict[str, Any], left: tuple[float, float, float, float],
 
     Returns the :class:`~varsph.relativistic_simulation.RelativisticSimulation`.
     """
-    from ..relativistic_simulation import RelativisticSimulation
-
     d = p["dimension"]
     if d not in (1, 2):
         raise ConfigError(f"dimension must be 1 or 2 for an SR tube, got {d}")
@@ -163,8 +163,6 @@ def build(p: dict[str, Any]):
 
 def exact_mirrored(p: dict[str, Any], x: np.ndarray, t: float) -> dict[str, np.ndarray]:
     """Exact solution on the whole periodic box ``[0, 2)``: the tube and its mirror image."""
-    from ..exact import sr_riemann_solution
-
     left, right = states(p)
     xm = np.where(x < 1.0, x, 2.0 - x)
     sol = sr_riemann_solution(xm, t, *left, *right, p["gamma"], x0=p["x0"])
@@ -175,8 +173,6 @@ def exact_mirrored(p: dict[str, Any], x: np.ndarray, t: float) -> dict[str, np.n
 def l1_errors(sim) -> dict[str, float]:
     """L1 errors of rest-frame density, velocity and pressure on the tube ``[0, 1]``:
     ``L1(q) = sum V_a |q_a - q_exact(x_a)| / sum V_a`` with ``V_a = nu_a / N_a`` (VALIDATION R1)."""
-    from ..exact import sr_riemann_solution
-
     r = sim.rates()
     x = sim.state.positions[:, 0]
     sel = x < 1.0
@@ -250,8 +246,6 @@ def build_wall(p: dict[str, Any]):
 def wall_jump(p: dict[str, Any]) -> dict[str, float]:
     """Post-shock state of the wall shock from the exact SR Riemann solution (gas at rest):
     rest-frame density, specific internal energy ``W0 - 1`` (cold inflow) and the shock speed."""
-    from ..exact import sr_riemann_star
-
     left, right = _wall_states(p)
     st = sr_riemann_star(*left, *right, p["gamma"])
     return {"density": st["rho_star_l"], "internal_energy": st["eps_star_l"],
@@ -261,8 +255,6 @@ def wall_jump(p: dict[str, Any]) -> dict[str, float]:
 def wall_exact(p: dict[str, Any], x: np.ndarray, t: float) -> dict[str, np.ndarray]:
     """Exact profile on the periodic box ``[0, 2)``: the streams collide at ``x = 1`` (the wall
     shock) and separate at ``x = 0 = 2`` (a vacuum opens there)."""
-    from ..exact import sr_riemann_solution
-
     left, right = _wall_states(p)
     g = p["gamma"]
     near = (x >= 0.5) & (x < 1.5)
