@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import warnings
 
 import numba as nb
 import numpy as np
@@ -18,16 +19,22 @@ from varsph.domain import Domain
 from varsph.neighbours import neighbour_lists, spatial_order
 from varsph.simd import GATHER_TUNING, WIDE_GATHER_TUNING, wide_vectors
 
-_BLOCKS_PROBLEM = simd.vector_problem("blocks")
-_TUNING_PROBLEM = simd.vector_problem("tuning")
+_PROBLEMS = {name: simd.vector_problem(name) for name in simd.Kernels._fields}
+"""Why each vector kernel cannot be used here (None: it can)."""
 _KERNELS = {"vector": simd.VECTOR, "portable": simd.PORTABLE}
+_BLOCKS = ("neighbours8", "neighbours8_packed", "neighbours8_unshifted", "compress8",
+           "compress8_packed")
+
+
+def _vector_builds(names=_BLOCKS) -> bool:
+    return all(_PROBLEMS[n] is None for n in names)
 
 
 def _kernels(impl: str) -> simd.Kernels:
-    """The implementation ``impl``; skips the test where the vector block kernels do not
-    build here."""
-    if impl == "vector" and _BLOCKS_PROBLEM is not None:
-        pytest.skip(f"the vector block kernels do not build here: {_BLOCKS_PROBLEM}")
+    """The implementation ``impl``; skips the test where a vector block kernel does not build
+    here."""
+    if impl == "vector" and not _vector_builds():
+        pytest.skip(f"vector kernels that do not build here: {_PROBLEMS}")
     return _KERNELS[impl]
 
 
@@ -264,7 +271,7 @@ def test_both_implementations_give_identical_neighbour_lists(d, periodic):
     the production lists (:func:`varsph.neighbours.neighbour_lists`, which runs the kernels
     :data:`varsph.simd.KERNELS`); their compactions to a smaller radius through either
     implementation's compress kernels are bit-identical too."""
-    impls = ["portable"] + (["vector"] if _BLOCKS_PROBLEM is None else [])
+    impls = ["portable"] + (["vector"] if _vector_builds() else [])
     for seed, ties in ((d, True), (10 + d, False)):
         dom, pos, R = _points(d, periodic, seed + 20 * periodic, ties)
         n = len(R)
@@ -307,18 +314,24 @@ def test_both_implementations_give_identical_neighbour_lists(d, periodic):
                 assert np.array_equal(lists[:new_off[-1]], nbr[keep]), (impl, how)
 
 
-def test_the_portable_kernels_replace_the_failing_group_only():
-    """Forced: every name portable, no probe, no warning. A failing probe of one group: that
-    group's names portable with the reason, the other's vector ones, and a warning."""
-    k, why = simd.select_kernels(True, problem=lambda which: pytest.fail("probed"))
+def test_the_portable_kernels_replace_the_failing_ones_only():
+    """Forced: every name portable, no probe, no warning. Failing probes: those names
+    portable, with the reason and a warning, the others the vector ones; none failing: all
+    vector, no warning."""
+    k, why = simd.select_kernels(True, problem=lambda name: pytest.fail("probed"))
     assert k == simd.PORTABLE and set(why) == set(simd.Kernels._fields)
-    with pytest.warns(RuntimeWarning, match="boom"):
-        k, why = simd.select_kernels(problem=lambda which: "boom" if which == "blocks" else None)
-    assert k.tune_gathers is simd.VECTOR.tune_gathers and k.compress8 is simd.PORTABLE.compress8
-    assert why == dict.fromkeys(simd._BLOCKS, "boom")
-    with pytest.warns(RuntimeWarning, match="tune_gathers"):
-        k, why = simd.select_kernels(problem=lambda which: "boom" if which == "tuning" else None)
-    assert k.neighbours8 is simd.VECTOR.neighbours8 and why == {"tune_gathers": "boom"}
+    failing = {"compress8": "boom", "tune_gathers": "bang"}
+    with pytest.warns(RuntimeWarning, match="compress8, tune_gathers .*bang; boom"):
+        k, why = simd.select_kernels(problem=failing.get)
+    assert why == failing
+    for name in simd.Kernels._fields:
+        impl = simd.PORTABLE if name in failing else simd.VECTOR
+        assert getattr(k, name) is getattr(impl, name), name
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert simd.select_kernels(problem=lambda name: None) == (simd.VECTOR, {})
+    with pytest.raises(ValueError, match="name must be"):
+        simd.vector_problem("blocks")
 
 
 def test_the_environment_variable_selects_the_portable_kernels():
@@ -330,8 +343,9 @@ def test_the_environment_variable_selects_the_portable_kernels():
     env = dict(os.environ, VARSPH_PORTABLE_SIMD="1")
     subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=300)
     if not simd.portable_forced():
-        assert (simd.neighbours8 is simd.VECTOR.neighbours8) == (_BLOCKS_PROBLEM is None)
-        assert (simd.tune_gathers is simd.VECTOR.tune_gathers) == (_TUNING_PROBLEM is None)
+        for name in simd.Kernels._fields:
+            impl = simd.VECTOR if _PROBLEMS[name] is None else simd.PORTABLE
+            assert getattr(simd, name) is getattr(impl, name), name
 
 
 @nb.njit(inline="always")
@@ -368,8 +382,8 @@ def test_tune_gathers_sets_the_tuning_of_its_loop_only(impl, term, tuning):
     ``target-features`` attribute), or :data:`varsph.simd.WIDE_GATHER_TUNING` for a term
     marked with :func:`varsph.simd.wide_vectors`, and computes the same sums; elsewhere, and
     with the portable one, nothing is added."""
-    if impl == "vector" and _TUNING_PROBLEM is not None:
-        pytest.skip(f"the vector tuning does not build here: {_TUNING_PROBLEM}")
+    if impl == "vector" and not _vector_builds(["tune_gathers"]):
+        pytest.skip(f"the vector tuning does not build here: {_PROBLEMS['tune_gathers']}")
     run = _tuned_gather(term, _KERNELS[impl].tune_gathers)
     a = np.arange(100.0)
     idx = np.arange(100)[::-1].copy()

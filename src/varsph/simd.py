@@ -18,9 +18,8 @@ already differs between typed and opaque pointers), and :data:`PORTABLE`, plain 
 module's names (:func:`neighbours8` ... :func:`tune_gathers`, those that the list search and
 the gather passes import) are :data:`KERNELS`: the vector ones where a probe at import builds
 them and they give the portable ones' results on a small fixed input (:func:`vector_problem`:
-one small compiled function for the block kernels and one for the tuning, both kept in
-numba's cache), else the portable ones, with a :class:`RuntimeWarning`; :data:`FALLBACK`
-names those replaced and why.
+a small compiled function for each, kept in numba's cache), else, name by name, the portable
+ones, with a :class:`RuntimeWarning`; :data:`FALLBACK` names those replaced and why.
 
 The environment variable ``VARSPH_PORTABLE_SIMD=1`` (:data:`PORTABLE_ENV`; read at import)
 selects the portable ones without a probe, e.g. to test them or to rule out the vector code.
@@ -99,15 +98,17 @@ def _store_kept(context, builder, out_type, out, w, values, mask):
     i8 = ir.IntType(8)
     i32 = ir.IntType(32)
     v8b = ir.VectorType(i1, _LANES)
-    dst = builder.bitcast(builder.gep(context.make_array(out_type)(context, builder, out).data,
-                                      [w]), values.type.as_pointer())
+    at = builder.gep(context.make_array(out_type)(context, builder, out).data, [w])
     count = _popcount8(builder, builder.bitcast(mask, i8))
     if not COMPRESS_STORE:
+        # (a pointer to the element type: i32* with typed pointers, where a <8 x i32>* fails
+        # the verifier, LLVM 14; ptr with opaque ones)
         store = cgutils.get_or_insert_function(
-            builder.module, ir.FunctionType(ir.VoidType(), [values.type, dst.type, v8b]),
+            builder.module, ir.FunctionType(ir.VoidType(), [values.type, at.type, v8b]),
             "llvm.masked.compressstore.v8i32")
-        builder.call(store, [values, dst, mask])
+        builder.call(store, [values, at, mask])
         return count
+    dst = builder.bitcast(at, values.type.as_pointer())
     compress = cgutils.get_or_insert_function(
         builder.module, ir.FunctionType(values.type, [values.type, values.type, v8b]),
         "llvm.x86.avx512.mask.compress.v8i32")
@@ -556,51 +557,38 @@ PORTABLE = Kernels(_portable_neighbours8, _portable_neighbours8, _portable_neigh
                    _portable_compress8, _portable_compress8_packed, _portable_tune_gathers)
 """Plain numba code (the packed tests are the compress one; the tuning a no-op): any LLVM."""
 
-_BLOCKS = ("neighbours8", "neighbours8_packed", "neighbours8_unshifted", "compress8",
-           "compress8_packed")
-"""The block kernels, probed and chosen together (the gather tuning apart)."""
-
 
 # ---------------------------------------------------------------------------------------------
-# The probe and the choice
+# The probes and the choice
 
 
 @nb.njit(cache=True)
-def _probe_blocks(x, y, z, r2, values, flags, out, kept):
-    """The vector block kernels on the probe's input (:func:`_probe_input`): three block tests
-    (shifted, packed with a partial block, unshifted) into ``out`` and two compactions into
-    ``kept``; returns the numbers of entries written (:func:`_expected_blocks`: the same with
-    the portable code)."""
-    w = _vector_neighbours8(x, y, z, r2, 0, 8, x[3], y[3], z[3], 0.25, 0.0, 0.0, r2[3], 3, out, 0)
-    w += _vector_neighbours8_packed(x, y, z, r2, 8, 6, x[9], y[9], z[9], 0.0, -0.25, 0.25,
-                                    r2[9], 9, out, w)
-    w += _vector_neighbours8_unshifted(x, y, z, r2, 16, 8, x[2], y[2], z[2], 0.0, 0.0, 0.0,
-                                       r2[2], -1, out, w)
-    m = _vector_compress8(values, 0, flags, 0, 7, kept, 0)
-    m += _vector_compress8_packed(values, 8, flags, 8, kept, m)
-    return w, m
+def _probe_neighbours8(x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out, w):
+    return _vector_neighbours8(x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out, w)
 
 
-def _expected_blocks(x, y, z, r2, values, flags, out, kept):
-    """:func:`_probe_blocks` with the portable code, run as Python (nothing compiled)."""
-    test, compress = _test_block.py_func, _portable_compress8.py_func
-    w = test(x, y, z, r2, 0, 8, x[3], y[3], z[3], 0.25, 0.0, 0.0, r2[3], 3, out, 0, True)
-    w += test(x, y, z, r2, 8, 6, x[9], y[9], z[9], 0.0, -0.25, 0.25, r2[9], 9, out, w, True)
-    w += test(x, y, z, r2, 16, 8, x[2], y[2], z[2], 0.0, 0.0, 0.0, r2[2], -1, out, w, False)
-    m = compress(values, 0, flags, 0, 7, kept, 0)
-    m += compress(values, 8, flags, 8, 8, kept, m)
-    return w, m
+@nb.njit(cache=True)
+def _probe_neighbours8_packed(x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s, out,
+                              w):
+    return _vector_neighbours8_packed(x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s,
+                                      out, w)
 
 
-def _probe_input() -> tuple[np.ndarray, ...]:
-    """The probe's arrays: 24 slots on a grid of eighths (exact ties at the radii), 24 values
-    and flags, and room for the outputs (``out``: 3 blocks and a packed store's 8 past)."""
-    rng = np.random.default_rng(25)
-    x, y, z = (rng.integers(0, 8, 24) / 8.0 for _ in range(3))
-    r2 = rng.choice([0.0, 0.0625, 0.25], 24)
-    values = rng.integers(0, 2**32, 24, dtype=np.uint32)
-    flags = rng.integers(0, 2, 24).astype(np.uint8)
-    return x, y, z, r2, values, flags, np.zeros(32, np.uint32), np.zeros(24, np.uint32)
+@nb.njit(cache=True)
+def _probe_neighbours8_unshifted(x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2, s,
+                                 out, w):
+    return _vector_neighbours8_unshifted(x, y, z, r2, lo, valid, x0, y0, z0, shx, shy, shz, Rs2,
+                                         s, out, w)
+
+
+@nb.njit(cache=True)
+def _probe_compress8(values, k, flags, j, valid, out, w):
+    return _vector_compress8(values, k, flags, j, valid, out, w)
+
+
+@nb.njit(cache=True)
+def _probe_compress8_packed(values, k, flags, j, out, w):
+    return _vector_compress8_packed(values, k, flags, j, out, w)
 
 
 @nb.njit(cache=True)
@@ -609,44 +597,83 @@ def _probe_term(v):
 
 
 @nb.njit(cache=True)
-def _probe_tuning(v):
-    """The vector gather tuning in a function that calls a term."""
+def _probe_tune_gathers(v):
     _vector_tune_gathers(_probe_term)
     return _probe_term(v)
 
 
-def _run_probe(which: str) -> str | None:
+def _probe_calls(name: str):
+    """The probe of the vector kernel ``name`` (a compiled function calling it alone), the
+    same call with the portable code run as Python (nothing compiled), and the arguments: on
+    24 slots on a grid of eighths (exact ties at the radii) and 24 flagged values, a block
+    with an image shift, a partial one and an unshifted one, and compactions of a partial and
+    a whole block. Returns ``(probe, expected, make_args)``, ``make_args()`` a fresh tuple
+    whose last two entries are the output array and the write position."""
+    rng = np.random.default_rng(25)
+    x, y, z = (rng.integers(0, 8, 24) / 8.0 for _ in range(3))
+    r2 = rng.choice([0.0, 0.0625, 0.25], 24)
+    values = rng.integers(0, 2**32, 24, dtype=np.uint32)
+    flags = rng.integers(0, 2, 24).astype(np.uint8)
+    test = (x, y, z, r2)
+    calls = {  # (the block, the position, the shift, s; then the compactions' blocks)
+        "neighbours8": test + (0, 8, x[3], y[3], z[3], 0.25, 0.0, 0.0, r2[3], 3),
+        "neighbours8_packed": test + (8, 6, x[9], y[9], z[9], 0.0, -0.25, 0.25, r2[9], 9),
+        "neighbours8_unshifted": test + (16, 8, x[2], y[2], z[2], 0.0, 0.0, 0.0, r2[2], -1),
+        "compress8": (values, 8, flags, 8, 7),
+        "compress8_packed": (values, 16, flags, 16),
+    }
+    head = calls[name]
+    if name.startswith("neighbours8"):
+        def expected(*args):
+            return _test_block.py_func(*args, name != "neighbours8_unshifted")
+    elif name == "compress8":
+        expected = _portable_compress8.py_func
+    else:
+        def expected(values, k, flags, j, out, w):
+            return _portable_compress8.py_func(values, k, flags, j, 8, out, w)
+
+    def make_args():
+        return head + (np.zeros(24, np.uint32), 2)
+
+    return globals()[f"_probe_{name}"], expected, make_args
+
+
+def _run_probe(name: str) -> str | None:
     """The probe :func:`vector_problem` describes, run now."""
     try:
-        if which == "tuning":
-            return None if _probe_tuning(1.0) == 2.0 else "the tuned function gave a wrong result"
-        got, want = _probe_input(), _probe_input()
-        (w, m), expected = _probe_blocks(*got), _expected_blocks(*want)
-        if ((w, m) != expected or not np.array_equal(got[-2][:w], want[-2][:w])
-                or not np.array_equal(got[-1][:m], want[-1][:m])):
-            return "the vector block kernels' results differ from the portable code's"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # (numba's, about a failing extension's errors)
+            if name == "tune_gathers":
+                return None if _probe_tune_gathers(1.0) == 2.0 else "the tuned term gave a wrong value"
+            probe, expected, make_args = _probe_calls(name)
+            got, want = make_args(), make_args()
+            n, m = probe(*got), expected(*want)
+        w = got[-1]
+        if n != m or not np.array_equal(got[-2][w:w + n], want[-2][w:w + m]):
+            return "its results differ from the portable code's"
         return None
     except Exception as e:  # (any failure to type, lower, verify or compile the IR)
-        lines = str(e).strip().splitlines()
-        return f"{type(e).__name__}: {lines[0] if lines else ''}"[:300]
+        lines = [line.strip() for line in str(e).splitlines() if line.strip()]
+        return f"{type(e).__name__}: {' | '.join(lines[:3])}"[:400]
 
 
 _problems: dict[str, str | None] = {}
-"""The probes' outcomes, by group (:func:`vector_problem`)."""
+"""The probes' outcomes, by kernel name (:func:`vector_problem`)."""
 
 
-def vector_problem(which: str = "blocks") -> str | None:
-    """Why the :data:`VECTOR` kernels of ``which`` cannot be used here, or ``None`` where they
-    can: ``"blocks"``, the five block kernels, compiled in one small function, run on a fixed
-    input (slots on a grid, with ties) and compared with the :data:`PORTABLE` ones';
-    ``"tuning"``, :func:`tune_gathers`, compiled in a function that calls a term. The reason
-    is the exception that building them raised (its type and first line), or the differing
-    results. Probed once per process (the compiled probes are kept in numba's cache)."""
-    if which not in ("blocks", "tuning"):
-        raise ValueError(f"which must be 'blocks' or 'tuning', got {which!r}")
-    if which not in _problems:
-        _problems[which] = _run_probe(which)
-    return _problems[which]
+def vector_problem(name: str) -> str | None:
+    """Why the :data:`VECTOR` kernel ``name`` (a field of :class:`Kernels`) cannot be used
+    here, or ``None`` where it can. A block kernel is compiled in a small function of its own
+    and run on a fixed input (slots on a grid, with ties), its result compared with the
+    :data:`PORTABLE` code's; :func:`tune_gathers` is compiled in a function that calls a term.
+    The reason is the exception that building it raised (its type and first lines: LLVM's
+    verifier names the intrinsic), or the differing result. Probed once per process (the
+    compiled probes are kept in numba's cache)."""
+    if name not in Kernels._fields:
+        raise ValueError(f"name must be one of {Kernels._fields}, got {name!r}")
+    if name not in _problems:
+        _problems[name] = _run_probe(name)
+    return _problems[name]
 
 
 PORTABLE_ENV = "VARSPH_PORTABLE_SIMD"
@@ -663,15 +690,15 @@ def select_kernels(forced: bool = False,
                    problem: Callable[[str], str | None] = vector_problem,
                    ) -> tuple[Kernels, dict[str, str]]:
     """The kernels to use, name by name, and the names given the portable ones with the
-    reason: all portable where ``forced``, else the vector ones of each group (``"blocks"``,
-    ``"tuning"``) for which ``problem`` (:func:`vector_problem`) gives ``None``; a
-    :class:`RuntimeWarning` names those replaced after a probe failed. What the module binds
-    at import (:data:`KERNELS`, :data:`FALLBACK`)."""
+    reason: all portable where ``forced``, else the vector ones for which ``problem``
+    (:func:`vector_problem`) gives ``None``; a :class:`RuntimeWarning` names those replaced
+    after a probe failed. What the module binds at import (:data:`KERNELS`,
+    :data:`FALLBACK`)."""
     fallback: dict[str, str] = {}
-    for group, names in (("blocks", _BLOCKS), ("tuning", ("tune_gathers",))):
-        why = f"{PORTABLE_ENV} is set" if forced else problem(group)
+    for name in Kernels._fields:
+        why = f"{PORTABLE_ENV} is set" if forced else problem(name)
         if why is not None:
-            fallback.update(dict.fromkeys(names, why))
+            fallback[name] = why
     if fallback and not forced:
         warnings.warn(f"varsph.simd: the hand-written vector code does not build or differs "
                       f"with this numba/llvmlite (numba {nb.__version__}); the portable code is "
