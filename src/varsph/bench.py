@@ -41,8 +41,12 @@ from typing import Any
 
 import numpy as np
 
+from . import newtonian, smoothing
+from ._version import __version__
 from .memory import manage_process_heap
 from .problems import lattice
+from .simulation import Simulation
+from .threads import set_threads
 
 PHASES = ("neighbours", "smoothing", "force", "timestep", "other")
 """Phase names of a record's ``phases`` (seconds per step, medians over the timed steps)."""
@@ -77,8 +81,6 @@ def _peak_rss_bytes() -> int:
 @contextlib.contextmanager
 def _phase_timers(acc: dict[str, float]) -> Iterator[None]:
     """Accumulate wall time per phase into ``acc`` while the block runs (restores on exit)."""
-    from . import newtonian, smoothing
-
     # (module or class, name, phase, whether it returns the compiled pass to time)
     targets = [(smoothing, "cell_order", "neighbours", False),
                (smoothing.NeighbourLists, "build", "neighbours", False),
@@ -133,8 +135,6 @@ def make_box(n: int, seed: int = 0, shuffle: bool = False) -> tuple[np.ndarray, 
 def _versions() -> dict[str, str]:
     import numba
 
-    from . import __version__
-
     return {"varsph": __version__, "python": platform.python_version(), "numpy": np.__version__,
             "numba": numba.__version__}
 
@@ -153,9 +153,6 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
     hits them alike and their ratio is measured on equal terms. Each count gets a warm-up step
     first. Steps at different thread counts differ only at rounding level.
     """
-    from . import Simulation
-    from .threads import set_threads
-
     if mode not in ("full", "equal"):
         raise ValueError(f"mode must be 'full' or 'equal', got {mode!r}")
     threads = list(dict.fromkeys(int(t) for t in threads))  # (each count once, in order)

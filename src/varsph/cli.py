@@ -12,14 +12,18 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import __version__
+from . import config, problems
+from ._version import __version__
 from .errors import ConfigError, VarsphError
 from .memory import manage_process_heap
+from .simulation import Simulation
+
+# plotting, validate and bench are imported inside the commands that use them (start-up time:
+# each costs 10-20 ms, which every `varsph` start would pay, `varsph list` and `--version`
+# included). No cycle makes this necessary: none of them imports this module.
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from . import problems
-
     width = max(len(n) for n in problems.available())
     for name, p in problems.available().items():
         mark = " (default)" if name == problems.DEFAULT else ""
@@ -35,9 +39,7 @@ def _is_config_file(arg: str | None) -> bool:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from . import config
-    from .plotting import plot_state
-    from .simulation import Simulation
+    from .plotting import plot_state  # (start-up time: see the imports above)
 
     overrides = config.parse_set(args.set or [])
     if args.restart:
@@ -61,8 +63,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         path = args.target if _is_config_file(args.target) else None
         cfg = config.load(path, overrides, problem=None if path else args.target)
-        from . import problems
-
         sim = problems.get(cfg.problem).build(**cfg.params)
         if cfg.get("integrator", "dt") is not None:
             sim.dt = cfg.get("integrator", "dt")
@@ -97,8 +97,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_config(args: argparse.Namespace) -> int:
-    from . import config
-
     text = config.default_toml(args.problem)
     if args.output:
         Path(args.output).write_text(text, encoding="utf-8")
@@ -110,7 +108,7 @@ def _cmd_config(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from .plotting import plot_diagnostics, plot_snapshot
+    from .plotting import plot_diagnostics, plot_snapshot  # (start-up time: see the imports above)
 
     target = Path(args.target)
     if args.diagnostics:
@@ -130,7 +128,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .validate import run_validation
+    from .validate import run_validation  # (start-up time: see the imports above)
 
     mode = "full" if args.full else "quick"
     report = run_validation(args.problems, mode, args.out,
@@ -141,7 +139,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import run_bench
+    from .bench import run_bench  # (start-up time: see the imports above)
 
     for n in args.n:
         if n < 64:
