@@ -3,10 +3,13 @@
 ``data/golden_rates.npz`` holds, for every Newtonian reference weight and every SR base and
 weight, in 1, 2 and 3 dimensions, ideal and with dissipation, open and periodic, the state an
 evaluation starts from and the rates varsph 0.1.0 (commit 1618e3c) computed from it
-(``data/make_golden_rates.py`` made it). The code paths that compute them may change (other
-loops, other summation orders, other compiled code), so the comparison is to rounding: each
-array to ``1e-14`` (Newtonian) or ``1e-13`` (SR, whose primitive recovery iterates) of its
-largest entry.
+(``data/make_golden_rates.py`` made it, on an AVX2 machine). The code paths that compute them
+may change (other loops, other summation orders, other compiled code), and so do the compiled
+instructions between machines, so the comparison is to rounding: each array to ``2e-14``
+(Newtonian) or ``1e-13`` (SR, whose primitive recovery iterates) of its largest entry. The
+same code compiled for another instruction set (SSE2 only, ``NUMBA_CPU_NAME=generic``,
+against the AVX2 data) differed by at most 1.06e-14 (Newtonian, the energy weight's 1-D open
+set; 8e-15 next, 1e-15 typical) and 2e-15 (SR); hence the Newtonian bound of twice that.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from varsph.relativistic import DUAL_ENERGY_ETA, RelativisticFormulation
 
 DATA = np.load(Path(__file__).parent / "data" / "golden_rates.npz")
 CASES = sorted({key.split("/")[0] for key in DATA.files})
-TOLERANCE = {"newtonian": 1e-14, "sr": 1e-13}
+TOLERANCE = {"newtonian": 2e-14, "sr": 1e-13}
 
 
 def _case(name: str) -> tuple[str, int, dict[str, str], bool, bool]:
