@@ -6,6 +6,7 @@ plain numba code of :data:`varsph.simd.PORTABLE`), against plain numpy and again
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import warnings
@@ -378,8 +379,8 @@ def _tuned_gather(term, tune):
                                               (_wide_term, WIDE_GATHER_TUNING)])
 def test_tune_gathers_sets_the_tuning_of_its_loop_only(impl, term, tuning):
     """On x86 the parallel loop that calls the vector :func:`varsph.simd.tune_gathers` is
-    compiled with the target's features plus :data:`varsph.simd.GATHER_TUNING` (one
-    ``target-features`` attribute), or :data:`varsph.simd.WIDE_GATHER_TUNING` for a term
+    compiled with the target's features plus :data:`varsph.simd.GATHER_TUNING` (the one
+    ``target-features`` value of its IR), or :data:`varsph.simd.WIDE_GATHER_TUNING` for a term
     marked with :func:`varsph.simd.wide_vectors`, and computes the same sums; elsewhere, and
     with the portable one, nothing is added."""
     if impl == "vector" and not _vector_builds(["tune_gathers"]):
@@ -388,10 +389,12 @@ def test_tune_gathers_sets_the_tuning_of_its_loop_only(impl, term, tuning):
     a = np.arange(100.0)
     idx = np.arange(100)[::-1].copy()
     assert np.array_equal(run(a, idx, 2), [4950.0, 4950.0])
-    ir = run.inspect_llvm(run.signatures[0])
-    tuned = [line for line in ir.splitlines() if '"target-features"' in line]
+    # (the loop's IR: in the function's library or, numba < 0.6x, the outlined loop's own)
+    library = run.overloads[run.signatures[0]].library
+    libraries = [library] + list(getattr(library, "_linking_libraries", ()))
+    tuned = {m for lib in libraries
+             for m in re.findall(r'"target-features"="[^"]*"', lib.get_llvm_str())}
     if simd._X86 and impl == "vector":
-        assert len(tuned) == 1
-        assert f'"target-features"="{simd._target_feature_string()},{tuning}"' in tuned[0]
+        assert tuned == {f'"target-features"="{simd._target_feature_string()},{tuning}"'}
     else:
         assert not tuned
