@@ -5,6 +5,7 @@ plain numba code of :data:`varsph.simd.PORTABLE`), against plain numpy and again
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -333,6 +334,132 @@ def test_the_portable_kernels_replace_the_failing_ones_only():
         assert simd.select_kernels(problem=lambda name: None) == (simd.VECTOR, {})
     with pytest.raises(ValueError, match="name must be"):
         simd.vector_problem("blocks")
+
+
+def _counting(outcomes: dict[str, str]):
+    """A probe giving ``outcomes.get(name)`` and the list of the names it was called with."""
+    calls: list[str] = []
+
+    def probe(name):
+        calls.append(name)
+        return outcomes.get(name)
+    return probe, calls
+
+
+def _no_probe(name):
+    pytest.fail(f"probed {name}")
+
+
+def test_a_recorded_choice_is_taken_without_a_probe(tmp_path):
+    """The first selection with a record probes every name and records the outcome (the file
+    renamed into place, no temporary left); the second with the same key takes it from the
+    file without a probe: the same kernels and reasons, and the warning again (naming the
+    record); a record of no fallback gives the vector kernels without a warning."""
+    path = tmp_path / "record.json"
+    probe, calls = _counting({"compress8": "boom"})
+    with pytest.warns(RuntimeWarning, match="for compress8 .*boom$"):
+        first = simd.select_kernels(problem=probe, cache_path=path)
+    assert calls == list(simd.Kernels._fields)
+    assert first[1] == {"compress8": "boom"} and first[0].compress8 is simd.PORTABLE.compress8
+    assert [p.name for p in tmp_path.iterdir()] == ["record.json"]
+    with pytest.warns(RuntimeWarning, match="for compress8 .*boom .recorded .*record.json"):
+        assert simd.select_kernels(problem=_no_probe, cache_path=path) == first
+    clean = simd.probe_key(features="+clean")
+    simd.select_kernels(problem=lambda name: None, cache_path=path, key=clean)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert simd.select_kernels(problem=_no_probe, cache_path=path,
+                                   key=clean) == (simd.VECTOR, {})
+    with pytest.warns(RuntimeWarning):  # (the first key's entry is kept beside)
+        assert simd.select_kernels(problem=_no_probe, cache_path=path) == first
+
+
+def test_the_key_holds_what_decides_the_outcome():
+    """:func:`varsph.simd.probe_key` of this process: the versions, the CPU, its features as
+    the IR is compiled for them, this module's source (nothing unknown)."""
+    key = simd.probe_key()
+    assert key["numba"] == nb.__version__ and key["features"] == simd._target_feature_string()
+    assert key["portable"] is False and None not in key.values()
+    assert simd.probe_key(features="+sse2")["features"] == "+sse2"
+    assert simd.probe_key(forced=True)["portable"] is True
+
+
+@pytest.mark.parametrize("field", list(simd.probe_key()))
+def test_a_changed_key_probes_again(tmp_path, field):
+    """A key that differs in any part (numba's version, the features, the source ...) is a
+    miss: every name probed again and recorded beside the first key's entry, which still
+    holds; a key with an unknown part (``None``) is probed every time and not recorded."""
+    path = tmp_path / "record.json"
+    key = simd.probe_key()
+    simd.select_kernels(problem=lambda name: None, cache_path=path, key=key)
+    other = dict(key, **{field: "changed" if field != "portable" else True})
+    probe, calls = _counting(dict.fromkeys(simd.Kernels._fields, "bang"))
+    with pytest.warns(RuntimeWarning, match="bang$"):
+        k, why = simd.select_kernels(problem=probe, cache_path=path, key=other)
+    assert calls == list(simd.Kernels._fields) and k == simd.PORTABLE
+    with pytest.warns(RuntimeWarning, match="bang .recorded"):
+        assert simd.select_kernels(problem=_no_probe, cache_path=path, key=other)[1] == why
+    assert simd.select_kernels(problem=_no_probe, cache_path=path, key=key) == (simd.VECTOR, {})
+    unknown = dict(key, **{field: None})
+    for _ in range(2):
+        probe, calls = _counting({})
+        assert simd.select_kernels(problem=probe, cache_path=path, key=unknown)[1] == {}
+        assert calls == list(simd.Kernels._fields)
+
+
+@pytest.mark.parametrize("content", [b"{not json", b"\xff\xfe\x00garbage", b"[]", b"null",
+                                     b'{"entries": [{"key": 1, "fallback": {}}]}',
+                                     b'{"entries": [{"key": {}, "fallback": {"blocks": "x"}}]}',
+                                     b'{"entries": {"key": {}}}', b""])
+def test_a_corrupt_record_is_a_miss_and_rewritten(tmp_path, content):
+    """A record that is not JSON, or JSON of another shape, is a miss: the names probed and
+    the file rewritten, so that the next selection takes it without a probe."""
+    path = tmp_path / "record.json"
+    path.write_bytes(content)
+    probe, calls = _counting({})
+    assert simd.select_kernels(problem=probe, cache_path=path) == (simd.VECTOR, {})
+    assert calls == list(simd.Kernels._fields)
+    (entry,) = json.loads(path.read_text())["entries"]
+    assert entry == {"key": simd.probe_key(), "fallback": {}}
+    assert simd.select_kernels(problem=_no_probe, cache_path=path) == (simd.VECTOR, {})
+
+
+def test_an_unwritable_record_probes_every_time(tmp_path):
+    """A record whose folder cannot be written (here: missing) is no error: each selection
+    probes, and nothing is left behind."""
+    path = tmp_path / "missing" / "record.json"
+    for _ in range(2):
+        probe, calls = _counting({"tune_gathers": "bang"})
+        with pytest.warns(RuntimeWarning, match="bang$"):
+            assert simd.select_kernels(problem=probe, cache_path=path)[1] == {"tune_gathers": "bang"}
+        assert calls == list(simd.Kernels._fields)
+    assert list(tmp_path.iterdir()) == []
+    forced = simd.select_kernels(True, problem=_no_probe, cache_path=tmp_path / "forced.json")
+    assert forced[0] == simd.PORTABLE and list(tmp_path.iterdir()) == []  # (forced: no record)
+
+
+def test_a_later_import_takes_the_record():
+    """The module's record lies in numba's cache folder of the module (beside its index
+    files), holds this process's key, and a later process with the same set-up binds the same
+    kernels at import without compiling a probe."""
+    path = simd.probe_record_path()
+    if simd.portable_forced():
+        pytest.skip(f"{simd.PORTABLE_ENV} is set: no probe, no record")
+    if path is None or not os.path.exists(path):
+        pytest.skip(f"no record here (numba's cache folder not writable?): {path}")
+    assert any(f.startswith("simd.") and f.endswith(".nbi")
+               for f in os.listdir(os.path.dirname(path)))
+    with open(path, encoding="utf-8") as f:
+        assert simd.probe_key() in [e["key"] for e in json.load(f)["entries"]]
+    code = ("import warnings; warnings.simplefilter('ignore'); from varsph import simd; "
+            "probes = [n for n in dir(simd) if n.startswith('_probe_') "
+            "and hasattr(getattr(simd, n), 'signatures')]; "
+            "assert len(probes) == 7, probes; "
+            "assert not any(getattr(simd, n).signatures for n in probes), 'a probe ran'; "
+            "print(sorted(simd.FALLBACK.items()))")
+    out = subprocess.run([sys.executable, "-c", code], check=True, timeout=300,
+                         capture_output=True, text=True).stdout
+    assert out.strip() == str(sorted(simd.FALLBACK.items()))
 
 
 def test_the_environment_variable_selects_the_portable_kernels():

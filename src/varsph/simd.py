@@ -19,7 +19,13 @@ module's names (:func:`neighbours8` ... :func:`tune_gathers`, those that the lis
 the gather passes import) are :data:`KERNELS`: the vector ones where a probe at import builds
 them and they give the portable ones' results on a small fixed input (:func:`vector_problem`:
 a small compiled function for each, kept in numba's cache), else, name by name, the portable
-ones, with a :class:`RuntimeWarning`; :data:`FALLBACK` names those replaced and why.
+ones, with a :class:`RuntimeWarning`; :data:`FALLBACK` names those replaced and why. The
+outcome is recorded beside numba's cache of this module (:func:`probe_record_path`), keyed by
+all that decides it (:func:`probe_key`: numba's and llvmlite's versions, the target CPU and
+features, this file's source ...), and a later process with the same key binds the recorded
+choice without compiling or running a probe (``import varsph`` 1.9 s -> 1.0 s; most of the
+probes' cost was numba's lazy imports, which a first step then pays); the warning of a
+fallback is given again from the record.
 
 The environment variable ``VARSPH_PORTABLE_SIMD=1`` (:data:`PORTABLE_ENV`; read at import)
 selects the portable ones without a probe, e.g. to test them or to rule out the vector code.
@@ -31,11 +37,17 @@ numba's version, which fixes llvmlite's, and by the target CPU.)
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import json
 import os
+import sys
+import uuid
 import warnings
 from collections.abc import Callable
 from typing import NamedTuple
 
+import llvmlite
 import numba as nb
 import numpy as np
 from llvmlite import binding as llvm
@@ -686,30 +698,142 @@ def portable_forced() -> bool:
     return os.environ.get(PORTABLE_ENV, "").strip().lower() not in ("", "0", "false", "no", "off")
 
 
+def _source_digest() -> str | None:
+    """The SHA-256 of this module's file (its IR and its probes), or None where unreadable."""
+    try:
+        with open(__file__, "rb") as f:
+            return hashlib.sha256(f.read()).hexdigest()
+    except OSError:
+        return None
+
+
+def probe_key(features: str | None = None, forced: bool = False) -> dict[str, object]:
+    """What decides the probes' outcome, the key of their record (:func:`select_kernels`):
+    numba's, llvmlite's and LLVM's versions, Python's, the target triple, the CPU name numba
+    compiles for (``NUMBA_CPU_NAME`` or the host's), its features (``features``, by default
+    :func:`_target_feature_string`), the SHA-256 of this module's source and ``forced``
+    (:func:`portable_forced`). A key with a ``None`` (the source unreadable) matches no
+    record and is not recorded."""
+    from numba.core import config
+
+    return {
+        "numba": nb.__version__,
+        "llvmlite": llvmlite.__version__,
+        "llvm": ".".join(map(str, llvm.llvm_version_info)),
+        "python": ".".join(map(str, sys.version_info[:2])),
+        "triple": llvm.get_process_triple(),
+        "cpu": config.CPU_NAME or llvm.get_host_cpu_name(),
+        "features": _target_feature_string() if features is None else features,
+        "source": _source_digest(),
+        "portable": bool(forced),
+    }
+
+
+PROBE_RECORD = "varsph-simd-probe.json"
+"""The file name of the probes' record, in numba's cache folder for this module
+(:func:`probe_record_path`)."""
+
+_RECORD_ENTRIES = 8
+"""The most keys a record keeps (the latest; several set-ups may share a cache folder)."""
+
+
+def probe_record_path() -> str | None:
+    """Where the probes' outcome is recorded: :data:`PROBE_RECORD` in the folder numba's cache
+    locator chose for this module's compiled functions (``__pycache__`` beside the source, or
+    under ``NUMBA_CACHE_DIR``; a user-wide folder where those are not writable); None where
+    numba caches nothing (then the probes run in every process)."""
+    folder = getattr(getattr(_probe_term, "_cache", None), "_cache_path", None)
+    return None if not isinstance(folder, str) else os.path.join(folder, PROBE_RECORD)
+
+
+def _entries(path) -> list[dict]:
+    """The record's entries (``{"key": ..., "fallback": {name: reason}}``), or none where the
+    file is missing, unreadable or not a record."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            entries = json.load(f)["entries"]
+        fields = set(Kernels._fields)
+        if all(isinstance(e["key"], dict) and isinstance(e["fallback"], dict)
+               and set(e["fallback"]) <= fields
+               and all(isinstance(v, str) for v in e["fallback"].values()) for e in entries):
+            return list(entries)
+    except Exception:  # (a missing, unreadable or corrupt file: no entries)
+        pass
+    return []
+
+
+def _recorded(path, key: dict) -> dict[str, str] | None:
+    """The fallback recorded at ``path`` for ``key``, or None where there is none."""
+    if None in key.values():
+        return None
+    for e in _entries(path):
+        if e["key"] == key:
+            return dict(e["fallback"])
+    return None
+
+
+def _record(path, key: dict, fallback: dict[str, str]) -> None:
+    """Record ``fallback`` for ``key`` at ``path`` (with the latest other entries), written to
+    a temporary file in the same folder and renamed over it, so that a reader sees the old
+    record or the new one; nothing where the folder is not writable."""
+    if None in key.values():
+        return
+    kept = [e for e in _entries(path) if e["key"] != key][-(_RECORD_ENTRIES - 1):]
+    tmp = f"{os.fspath(path)}.{uuid.uuid4().hex}.tmp"
+    try:
+        with open(tmp, "x", encoding="utf-8") as f:
+            json.dump({"entries": kept + [{"key": key, "fallback": fallback}]}, f, indent=1)
+        os.replace(tmp, path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+
+
 def select_kernels(forced: bool = False,
                    problem: Callable[[str], str | None] = vector_problem,
+                   cache_path: str | os.PathLike | None = None,
+                   key: dict | None = None,
                    ) -> tuple[Kernels, dict[str, str]]:
     """The kernels to use, name by name, and the names given the portable ones with the
-    reason: all portable where ``forced``, else the vector ones for which ``problem``
-    (:func:`vector_problem`) gives ``None``; a :class:`RuntimeWarning` names those replaced
-    after a probe failed. What the module binds at import (:data:`KERNELS`,
+    reason: all portable where ``forced`` (no probe, no record), else the vector ones for
+    which ``problem`` (:func:`vector_problem`) gives ``None``. With ``cache_path`` (a JSON
+    file; :func:`probe_record_path` at import) the outcome is recorded under ``key`` (default
+    :func:`probe_key`), and where the file already holds ``key`` its outcome is taken without
+    calling ``problem``; a missing, corrupt or unreadable file is a miss, and one that cannot
+    be written is left as it is. A :class:`RuntimeWarning` names the kernels replaced after a
+    probe failed, now or recorded. What the module binds at import (:data:`KERNELS`,
     :data:`FALLBACK`)."""
-    fallback: dict[str, str] = {}
-    for name in Kernels._fields:
-        why = f"{PORTABLE_ENV} is set" if forced else problem(name)
-        if why is not None:
-            fallback[name] = why
-    if fallback and not forced:
+    if forced:
+        fallback = {name: f"{PORTABLE_ENV} is set" for name in Kernels._fields}
+        return PORTABLE, fallback
+    recorded = None
+    if cache_path is not None:
+        key = probe_key(forced=forced) if key is None else key
+        recorded = _recorded(cache_path, key)
+    if recorded is not None:
+        fallback = recorded
+    else:
+        fallback = {}
+        for name in Kernels._fields:
+            why = problem(name)
+            if why is not None:
+                fallback[name] = why
+        if cache_path is not None:
+            _record(cache_path, key, fallback)
+    if fallback:
+        when = ("" if recorded is None else
+                f" (recorded by an earlier probe in {os.fspath(cache_path)}; delete it to probe "
+                f"again)")
         warnings.warn(f"varsph.simd: the hand-written vector code does not build or differs "
                       f"with this numba/llvmlite (numba {nb.__version__}); the portable code is "
                       f"used for {', '.join(fallback)} (the same results, slower): "
-                      f"{'; '.join(sorted(set(fallback.values())))}", RuntimeWarning,
+                      f"{'; '.join(sorted(set(fallback.values())))}{when}", RuntimeWarning,
                       stacklevel=2)
     chosen = {k: getattr(PORTABLE if k in fallback else VECTOR, k) for k in Kernels._fields}
     return Kernels(**chosen), fallback
 
 
-KERNELS, FALLBACK = select_kernels(portable_forced())
+KERNELS, FALLBACK = select_kernels(portable_forced(), cache_path=probe_record_path())
 """``KERNELS``: the implementation in use, name by name (:data:`VECTOR` where it builds and
 :data:`PORTABLE_ENV` is not set, else :data:`PORTABLE`); ``FALLBACK``: the names bound to the
 portable implementation, each with the reason (empty where all are the vector ones)."""
