@@ -81,7 +81,7 @@ def test_bad_dissipation_settings():
 
 
 @pytest.mark.parametrize(("dissipation", "terms"),
-                         [(None, "_IDEAL"), ({"alpha_u": 0.0}, "_VISCOUS"), (True, "_DISSIPATIVE")])
+                         [(None, "IDEAL"), ({"alpha_u": 0.0}, "VISCOUS"), (True, "DISSIPATIVE")])
 @pytest.mark.parametrize("fixed_h", [False, True])
 @pytest.mark.parametrize("reference", ["mass", "entropy"])
 @pytest.mark.parametrize("uniform", [False, True])
@@ -93,7 +93,8 @@ def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms
     all: a uniform fixed H; no switch) gives the rates of the full, unflagged term, whose
     left-out parts are exact zeros (and whose table columns that a variant does not read are
     left unwritten for it)."""
-    from varsph import newtonian
+    from varsph import dissipation as pair_terms
+    from varsph import newtonian, smoothing
 
     base = _blob(3, reference)
     s = base.state
@@ -111,16 +112,16 @@ def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms
 
     def always_full(*args):  # (the full term, and a table with every column written)
         chosen.append(options(*args))
-        return newtonian._DISSIPATIVE
+        return pair_terms.DISSIPATIVE
 
     monkeypatch.setattr(newtonian, "_force_options", always_full)
     sim.invalidate()
     ref = sim.rates()
     flags = ((newtonian._MASS_WEIGHTS if reference == "mass" else 0)
-             | (newtonian._NO_PSI if fixed_h else 0)
-             | (newtonian._EQUAL_H if uniform and fixed_h else 0)
+             | (smoothing.NO_PSI if fixed_h else 0)
+             | (smoothing.EQUAL_H if uniform and fixed_h else 0)
              | (newtonian._EQUAL_ALPHA if uniform and dissipation is not None else 0))
-    assert chosen == [getattr(newtonian, terms) | flags]
+    assert chosen == [getattr(pair_terms, terms) | flags]
     scale = np.abs(ref.acceleration).max()
     assert np.abs(fast.acceleration - ref.acceleration).max() < 1e-13 * scale
     assert np.abs(fast.du_dt - ref.du_dt).max() < 1e-13 * np.abs(ref.du_dt).max()

@@ -15,7 +15,7 @@ from varsph.domain import Domain
 from varsph.eos import ConformalGas, SRIdealGas
 from varsph.errors import ConfigError, StateError
 from varsph.integrators import SRLeapfrog
-from varsph.relativistic import RelativisticFormulation, SRState, sr_momentum_energy_term
+from varsph.relativistic import RelativisticFormulation, SRState
 from varsph.simulation import estimate_smoothing_length
 
 CASES = [("baryon", "base"), ("baryon", "entropy_weighted"), ("baryon", "energy"),
@@ -61,22 +61,50 @@ def rates(form, dom, st):
 # ------------------------------------------------------------------------- T2, T3, T5
 
 
+def two_particle_rates(d: int, rng, base: str = "baryon", dissipation=None):
+    """Rates of two particles, each the other's only neighbour (fixed H, different or equal
+    radii), with random velocities (``|v|`` up to 0.95), base amounts and entropy constants:
+    ``(state, rates)`` of the production passes."""
+    dx = rng.normal(size=d)
+    dx *= rng.uniform(0.2, 0.9) / np.linalg.norm(dx)
+    a = 0.1 * rng.normal(size=d)
+    pos = np.array([a, a + dx])
+    r = float(np.linalg.norm(dx))
+    H = np.full(2, 1.5 * r) if rng.random() < 0.3 else r * rng.uniform(1.05, 1.9, 2)
+    v = rng.normal(size=(2, d))
+    v *= (rng.uniform(0.0, 0.95, 2) / np.linalg.norm(v, axis=1))[:, None]
+    nu = rng.uniform(0.5, 1.5, 2)
+    K = rng.uniform(0.5, 1.5, 2) if base == "baryon" else None
+    form = RelativisticFormulation(kernel="M4", dimension=d, base=base, fixed_h=True,
+                                   dissipation=dissipation)
+    dom = Domain(d)
+    S, th, H = form.initial_conditions(dom, pos, v, nu, K, H)
+    alpha = None if dissipation is None else rng.uniform(0.1, 1.0, 2)
+    st = SRState(pos, S, nu, th, H, alpha=alpha)
+    return st, form.evaluate(dom, pos, S, nu, th, H, alpha=alpha)
+
+
+@pytest.mark.parametrize("base", ["baryon", "entropy"])
 @pytest.mark.parametrize("d", [1, 2, 3])
-def test_T2_pair_term_antisymmetric_bit_for_bit(d):
-    rng = np.random.default_rng(1)
-    props = np.ascontiguousarray(rng.uniform(0.2, 1.5, (2, 4 + d)))
-    H = np.array([1.0, 1.3])
-    ipar = np.array([0, d], dtype=np.int64)
-    for _ in range(50):
-        dx = rng.normal(size=d) * 0.3
-        r = float(np.linalg.norm(dx))
-        oa, ob = np.zeros(d + 2), np.zeros(d + 2)
-        sr_momentum_energy_term(dx, r, 0, 1, H, props, np.zeros(1), ipar, oa, ob)
-        assert np.array_equal(oa[:d + 1], -ob[:d + 1])
-        ra, rb = np.zeros(d + 2), np.zeros(d + 2)
-        sr_momentum_energy_term(-dx, r, 1, 0, H, props, np.zeros(1), ipar, ra, rb)
-        assert np.array_equal(ra, ob)
-        assert np.array_equal(rb, oa)
+def test_T2_production_pair_terms_are_opposite_to_rounding(d, base):
+    """Two particles, the production force pass: the pair's ``nu dS/dt`` and ``nu de/dt`` on
+    ``b`` (computed from ``b``'s side) are minus those on ``a`` to rounding. The pass is
+    compiled with fast-math flags (contraction, reassociation), so each side rounds its own
+    way: ``|F_a + F_b| <= 8 eps |F_a|`` (the terms of ``Q_a g_a + Q_b g_b`` have one sign at
+    psi = 0) and ``|E_a + E_b| <= 8 eps |F_a| max |v|`` (``|nu de/dt| <= |F| |v|``)."""
+    rng = np.random.default_rng(1 + d)
+    eps = np.finfo(np.float64).eps
+    worst_f = worst_e = 0.0
+    for _ in range(24):
+        st, r = two_particle_rates(d, rng, base)
+        F = st.nu[:, None] * r.dS_dt
+        E = st.nu * r.de_dt
+        scale = np.abs(F[0]).max()
+        assert scale > 0.0
+        worst_f = max(worst_f, float(np.abs(F[0] + F[1]).max() / scale))
+        worst_e = max(worst_e, float(abs(E[0] + E[1]) / (scale * np.abs(r.v).max())))
+    assert worst_f <= 8.0 * eps, f"{worst_f / eps:.2f} eps"
+    assert worst_e <= 8.0 * eps, f"{worst_e / eps:.2f} eps"
 
 
 @pytest.mark.parametrize("d", [2, 3])

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from test_relativistic import sr_random_set
 
-from varsph.dissipation import Dissipation, dissipation_pair, sr_dissipation_term, sr_props_table
+from varsph.dissipation import Dissipation, dissipation_pair, sr_dissipation_pair
 from varsph.domain import Domain
 from varsph.eos import SRIdealGas
 from varsph.errors import ConfigError
@@ -42,35 +42,30 @@ def rates(form, dom, st):
 
 
 @pytest.mark.parametrize("d", [1, 2, 3])
-def test_pair_term_antisymmetric_and_heating_nonnegative(d):
-    """Each pair once: momentum, viscous energy and conduction columns are exactly antisymmetric,
-    the heating column is the same on both and >= 0; swapping i and j swaps the outputs."""
+def test_pair_terms_antisymmetric_and_heating_nonnegative(d):
+    """Two particles (fixed H; the production force pass, SPEC §7): the viscous heating is the
+    same on both (``nu_a heating_a = nu_b heating_b``) and ``>= 0``, the conduction and the
+    momentum and energy rates are opposite, to rounding: each side is computed from its own
+    particle under fast-math flags (contraction), so the bound is 8 eps of the pair's scale
+    (``|F|``; ``|F| max |v| + |q|`` for the energy; the viscous terms have one sign)."""
+    from test_relativistic import two_particle_rates
+
     rng = np.random.default_rng(2)
-    ipar = np.array([0, d], dtype=np.int64)
-    H = np.array([1.0, 1.3])
+    eps = np.finfo(np.float64).eps
     n_heated = 0
-    for _ in range(400):
-        v = rng.normal(size=(2, d))
-        v *= (rng.uniform(0.0, 0.995, 2) / np.linalg.norm(v, axis=1))[:, None]
-        props = sr_props_table(rng.uniform(0.5, 1.5, 2), rng.uniform(0.5, 5.0, 2),
-                               rng.uniform(1.0, 3.0, 2), rng.uniform(0.0, 2.0, 2),
-                               rng.uniform(1.0, 5.0, 2), rng.uniform(0.0, 0.7, 2),
-                               rng.uniform(0.0, 2.0, 2), rng.uniform(0.1, 1.0, 2), v)
-        dx = rng.normal(size=d) * 0.4
-        r = float(np.linalg.norm(dx))
-        oa, ob = np.zeros(d + 3), np.zeros(d + 3)
-        sr_dissipation_term(dx, r, 0, 1, H, props, np.array([1.0]), ipar, oa, ob)
-        anti = list(range(d + 1)) + [d + 2]
-        assert np.array_equal(oa[anti], -ob[anti])
-        assert oa[d + 1] == ob[d + 1] >= 0.0
-        n_heated += oa[d + 1] > 0.0
-        ra, rb = np.zeros(d + 3), np.zeros(d + 3)
-        sr_dissipation_term(-dx, r, 1, 0, H, props, np.array([1.0]), ipar, ra, rb)
-        assert np.array_equal(ra, ob) and np.array_equal(rb, oa)
-        # heating = nu_a (de_a - v_a . dS_a) of the viscous columns, to rounding
-        heat_a = oa[d] - v[0] @ oa[:d]
-        assert abs(heat_a - oa[d + 1]) <= 1e-12 * (abs(oa[d]) + np.abs(v[0] @ oa[:d]) + 1e-300)
-    assert 100 < n_heated < 400  # about half of the random pairs approach
+    for _ in range(120):
+        st, r = two_particle_rates(d, rng, "baryon", Dissipation())
+        F = st.nu[:, None] * r.dS_dt
+        E = st.nu * r.de_dt
+        heat = st.nu * r.viscous_heating
+        q = st.nu * r.conduction
+        f = np.abs(F[0]).max()
+        assert np.abs(F[0] + F[1]).max() <= 8.0 * eps * f
+        assert abs(E[0] + E[1]) <= 8.0 * eps * (f * np.abs(r.v).max() + abs(q[0]))
+        assert abs(q[0] + q[1]) <= 8.0 * eps * abs(q[0])
+        assert heat.min() >= 0.0 and abs(heat[0] - heat[1]) <= 8.0 * eps * heat.max()
+        n_heated += heat[0] > 0.0
+    assert 20 < n_heated < 100  # (about half of the random pairs approach)
 
 
 @pytest.mark.parametrize("base", ["baryon", "entropy"])
@@ -169,7 +164,6 @@ def test_nr_limit_of_the_pair_term():
     once the viscosity is divided by its signal speed (their normalisations differ at O(1))."""
     rng = np.random.default_rng(7)
     d = 2
-    ipar = np.array([0, d], dtype=np.int64)
     H = np.array([1.0, 1.2])
     G = 5.0 / 3.0
     for _ in range(50):
@@ -181,14 +175,16 @@ def test_nr_limit_of_the_pair_term():
         c = np.sqrt(G * (G - 1.0) * u)
         alpha = rng.uniform(0.1, 1.0, 2)
         w = 1.0 + G * u
-        sr = sr_props_table(nu, N, w, P, N * w, c, u, alpha, v)
         dx = rng.normal(size=d) * 0.4
         r = float(np.linalg.norm(dx))
-        sa, sb = np.zeros(d + 3), np.zeros(d + 3)
-        sr_dissipation_term(dx, r, 0, 1, H, sr, np.array([1.0]), ipar, sa, sb)
-        # the Newtonian pair (the function the production force pass inlines), rho = N, m = nu:
-        # force on a -fv r_ab, m_a du_a/dt from viscosity `heat`, from conduction `q`
         Fbar = 0.5 * (kernel_F(r, H[0], 0, d) + kernel_F(r, H[1], 0, d))
+        # the SR and the Newtonian pair functions (those the production force passes inline),
+        # rho = N, m = nu: force on a -fc r_ab, the viscous de and heating, the conduction
+        fc, de, heat_sr, q_sr = sr_dissipation_pair(
+            r, 1.0 / r, v[0] @ dx, v[1] @ dx, Fbar, nu[0] * nu[1], 0.5 * (N[0] + N[1]),
+            0.5 * (w[0] + w[1]), 0.5 * (alpha[0] + alpha[1]), c[0], c[1], P[0] - P[1],
+            0.5 * (N[0] * w[0] + N[1] * w[1]), u[0] - u[1], 1.0)
+        sa = np.concatenate([-fc * dx, [de, heat_sr, q_sr]])
         fv, heat, q = dissipation_pair(r, 1.0 / r, (v[0] - v[1]) @ dx, Fbar, nu[0] * nu[1],
                                        0.5 * (N[0] + N[1]), 0.5 * (alpha[0] + alpha[1]),
                                        c[0] + c[1], P[0] - P[1], u[0] - u[1], 1.0)

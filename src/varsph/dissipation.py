@@ -22,7 +22,7 @@ Switch (Morris & Monaghan 1997 with the Rosswog 2000 source)::
 
 For a volume weight ``x != m`` the density in these terms is ``rho = m y / x`` (SPEC §7).
 
-Special relativity (SPEC §7, c = 1): :func:`sr_dissipation_term`, the positive-definite SR
+Special relativity (SPEC §7, c = 1): :func:`sr_dissipation_pair`, the positive-definite SR
 viscosity and the SR conductivity, per unit base quantity ``nu`` (lab-frame density ``N``,
 enthalpy per base ``w``, rest-frame sound speed ``c``). With ``v_par_k = v_k . e_ab``,
 ``gamma*_k = (1 - v_par_k**2)**(-1/2)`` and ``lambda_k = max |(v_par_k +- c_k) / (1 +- v_par_k c_k)|``,
@@ -51,8 +51,18 @@ import numba as nb
 import numpy as np
 
 from .errors import ConfigError
-from .kernels import kernel_F
-from .loops import TERM_SIG
+
+IDEAL, VISCOUS, DISSIPATIVE = 0, 1, 2
+"""``opt & TERMS`` of the force passes' pair terms: no dissipation, viscosity only, viscosity
+and conduction (the terms left out are exact zeros; the other bits of ``opt`` are the
+formulations' flags)."""
+TERMS = 3
+
+
+def terms_option(diss: Dissipation | None) -> int:
+    """``IDEAL``, ``VISCOUS`` or ``DISSIPATIVE`` for the settings ``diss`` (``None``: ideal flow;
+    ``alpha_u = 0``: no conduction)."""
+    return IDEAL if diss is None else VISCOUS if diss.alpha_u == 0.0 else DISSIPATIVE
 
 
 @nb.njit(cache=True, inline="always")
@@ -137,78 +147,40 @@ class Dissipation:
 # --------------------------------------------------------------------------------------------
 # special relativity (SPEC §7), c = 1
 
-# Columns of the per-particle table of the SR dissipation term.
-_SR_NU, _SR_N, _SR_W, _SR_P, _SR_EPS_P, _SR_C, _SR_U, _SR_ALPHA, _SR_V = 0, 1, 2, 3, 4, 5, 6, 7, 8
-SR_NOUT_EXTRA = 3
-"""The SR term writes ``d + 3`` columns: ``nu dS/dt`` (d), ``nu de/dt`` from the viscosity,
-the viscous heating ``nu (de/dt - v . dS/dt)`` and ``nu de/dt`` from the conduction."""
-
-
 @nb.njit(cache=True, inline="always")
-def _sr_lambda(vpar, c):
+def sr_lambda(vpar, c):
     """Largest characteristic speed ``max |(v_par +- c) / (1 +- v_par c)|`` along the pair (SPEC §7)."""
     return max(abs((vpar + c) / (1.0 + vpar * c)), abs((vpar - c) / (1.0 - vpar * c)))
 
 
-@nb.njit(TERM_SIG, cache=True)
-def sr_dissipation_term(dx, r, i, j, H, props, par, ipar, out_a, out_b):
-    """SR viscosity and conductivity for one pair (SPEC §7); ``nout = d + 3``, ``par = [alpha_u]``.
+@nb.njit(cache=True, inline="always")
+def sr_dissipation_pair(r, inv_r, va_r, vb_r, Fbar, nn, N_ab, w_ab, alpha_ab, c_a, c_b, dP,
+                        epsP_ab, du, alpha_u, conduct=True):
+    """One pair's SR viscosity and conductivity (module docstring, SPEC §7): returns
+    ``(fc, de, heat, q)``.
 
-    Columns: ``0..d-1`` ``nu_a dS_a/dt`` (antisymmetric), ``d`` ``nu_a de_a/dt`` from the
-    viscosity (antisymmetric), ``d + 1`` the viscous heating ``nu_a (de_a/dt - v_a . dS_a/dt)``
-    (the same ``>= 0`` value on both particles), ``d + 2`` ``nu_a de_a/dt`` from the conduction
-    (antisymmetric). ``gradW_ab = Fbar r_ab`` with ``Fbar = (F(r, H_a) + F(r, H_b)) / 2 <= 0``.
+    ``nu_a dS_a/dt`` gets ``-fc r_ab`` (``b`` the opposite), ``nu_a de_a/dt`` gets ``de`` from
+    the viscosity (``b``: ``-de``) and ``q`` from the conduction (``b``: ``-q``); ``heat`` is
+    the viscous heating ``nu_a (de_a/dt - v_a . dS_a/dt)``, the same ``>= 0`` on both.
+    ``inv_r = 1 / max(r, tiny)``, ``va_r = v_a . r_ab``, ``vb_r = v_b . r_ab``, ``Fbar`` the mean
+    kernel factor (``<= 0``), ``nn = nu_a nu_b``, ``N_ab``, ``w_ab``, ``alpha_ab``, ``epsP_ab``
+    pair means, ``dP = P_a - P_b``, ``du = u_a - u_b``. Every expression is symmetric under
+    ``a <-> b`` up to the sign of ``r_ab``. ``conduct=False`` (a compile-time constant of the
+    caller) leaves the conduction out (``q = 0``).
     """
-    kid = ipar[0]
-    d = ipar[1]
-    alpha_u = par[0]
-    if r <= 0.0:
-        return
-    Fbar = 0.5 * (kernel_F(r, H[i], kid, d) + kernel_F(r, H[j], kid, d))
-    nn = props[i, _SR_NU] * props[j, _SR_NU]
-    N_ab = 0.5 * (props[i, _SR_N] + props[j, _SR_N])
-    vr = 0.0  # v_ab . r_ab
-    va_r = 0.0  # v_a . r_ab
-    vb_r = 0.0  # v_b . r_ab
-    for k in range(d):
-        va_r += props[i, _SR_V + k] * dx[k]
-        vb_r += props[j, _SR_V + k] * dx[k]
-        vr += (props[i, _SR_V + k] - props[j, _SR_V + k]) * dx[k]
-    vpa = va_r / r
-    vpb = vb_r / r
+    vpa = va_r * inv_r
+    vpb = vb_r * inv_r
     # gamma*_b v_par_b - gamma*_a v_par_a, with gamma* = (1 - v_par**2)**(-1/2)
     jump = vpb / np.sqrt((1.0 - vpb) * (1.0 + vpb)) - vpa / np.sqrt((1.0 - vpa) * (1.0 + vpa))
-    if vr < 0.0 and jump > 0.0:  # approaching (both tests, so that Pi > 0 and heating >= 0)
-        v_sig = max(_sr_lambda(vpa, props[i, _SR_C]), _sr_lambda(vpb, props[j, _SR_C]))
-        alpha_ab = 0.5 * (props[i, _SR_ALPHA] + props[j, _SR_ALPHA])
-        w_ab = 0.5 * (props[i, _SR_W] + props[j, _SR_W])
-        Pi = 0.5 * alpha_ab * v_sig * w_ab * jump / N_ab  # SPEC §7, > 0
-        c = nn * Pi * Fbar
-        for k in range(d):
-            f = -c * dx[k]
-            out_a[k] = f
-            out_b[k] = -f
-        de = -0.5 * c * (va_r + vb_r)  # -nu nu Pi (v_a + v_b)/2 . gradW_ab
-        out_a[d] = de
-        out_b[d] = -de
-        heat = 0.5 * c * vr  # >= 0: Fbar <= 0, vr < 0
-        out_a[d + 1] = heat
-        out_b[d + 1] = heat
-    if alpha_u > 0.0:
-        epsP = 0.5 * (props[i, _SR_EPS_P] + props[j, _SR_EPS_P])
-        v_u = min(1.0, np.sqrt(abs(props[i, _SR_P] - props[j, _SR_P]) / epsP))
-        q = nn * 0.5 * alpha_u * v_u * (props[i, _SR_U] - props[j, _SR_U]) / N_ab * Fbar * r
-        out_a[d + 2] = q
-        out_b[d + 2] = -q
-
-
-def sr_props_table(nu: np.ndarray, N: np.ndarray, w: np.ndarray, P: np.ndarray, eps_P: np.ndarray,
-                   c: np.ndarray, u: np.ndarray, alpha: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """The per-particle table :func:`sr_dissipation_term` reads, ``(N, 8 + d)``.
-
-    ``nu`` base amounts, ``N`` lab-frame densities, ``w`` enthalpy per base, ``P`` rest-frame
-    pressure, ``eps_P = eps + P``, ``c`` rest-frame sound speed, ``u`` the conducted energy per base
-    (``E - 1`` or ``E``), ``alpha`` the viscosity parameters, ``v`` ``(N, d)`` three-velocities.
-    """
-    return np.ascontiguousarray(np.column_stack([nu, N, w, P, eps_P, c, u, alpha, v]),
-                                dtype=np.float64)
+    vr = va_r - vb_r  # v_ab . r_ab
+    v_sig = max(sr_lambda(vpa, c_a), sr_lambda(vpb, c_b))
+    # approaching only (both tests, so that Pi > 0 and the heating >= 0); without a branch
+    Pi = 0.5 * alpha_ab * v_sig * w_ab * jump / N_ab if (vr < 0.0 and jump > 0.0) else 0.0
+    fc = nn * Pi * Fbar
+    de = -0.5 * fc * (va_r + vb_r)  # -nu nu Pi (v_a + v_b)/2 . gradW_ab
+    heat = 0.5 * fc * vr  # >= 0: Fbar <= 0, vr < 0
+    q = 0.0
+    if conduct:
+        v_u = min(1.0, np.sqrt(abs(dP) / epsP_ab))
+        q = nn * 0.5 * alpha_u * v_u * du / N_ab * Fbar * r
+    return fc, de, heat, q

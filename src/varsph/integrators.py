@@ -6,13 +6,10 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Protocol
 
-import numba as nb
 import numpy as np
 
 from .domain import Domain
 from .errors import ConfigError, ConvergenceError
-from .loops import MAX, TERM_SIG, pair_reduce
-from .threads import n_threads
 
 if TYPE_CHECKING:  # pragma: no cover
     from .newtonian import NewtonianFormulation, Rates
@@ -54,36 +51,6 @@ def cfl_timestep(sim: Stepped, courant: float) -> float:
     with np.errstate(divide="ignore"):
         dt_acc = 0.25 * float(np.min(np.sqrt(H / amag)))
     return min(dt, dt_acc)
-
-
-@nb.njit(TERM_SIG, cache=True)
-def approach_rate_term(dx, r, i, j, H, props, par, ipar, out_a, out_b):
-    """``max(0, -v_ab . r_ab) / r_ab**2``: the rate at which a pair closes its separation.
-    ``props`` holds the velocities ``(N, d)``; reduce with ``MAX``."""
-    d = ipar[1]
-    vr = 0.0
-    for k in range(d):
-        vr += (props[i, k] - props[j, k]) * dx[k]
-    s = max(0.0, -vr) / (r * r) if r > 0.0 else 0.0
-    out_a[0] = s
-    out_b[0] = s
-
-
-def approach_timestep(domain: Domain, positions: np.ndarray, velocities: np.ndarray, pi: np.ndarray,
-                      pj: np.ndarray, H: np.ndarray, fraction: float = 0.1) -> float:
-    """Largest step in which no neighbour pair closes more than ``fraction`` of its separation.
-
-    The CFL step allows a pair approaching at nearly twice the speed of light to close most of
-    its separation in one step; in a cold ultra-relativistic collision (the wall shock with
-    ``W0 >= 100``) that makes the first explicit steps overshoot. The limit binds only there.
-    """
-    props = np.ascontiguousarray(velocities, dtype=np.float64)
-    length = np.where(domain.periodic, domain.length, 1.0)
-    out = pair_reduce(approach_rate_term, pi, pj, np.ascontiguousarray(positions, dtype=np.float64),
-                      length, domain.periodic_int, H, props, np.zeros(1),
-                      np.array([0, domain.dimension], dtype=np.int64), 1, MAX, n_threads())
-    rate = float(out[:, 0].max()) if out.size else 0.0
-    return fraction / rate if rate > 0.0 else np.inf
 
 
 class Leapfrog:

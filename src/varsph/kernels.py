@@ -177,6 +177,17 @@ def kernel_F(r: float, H: float, kid: int, d: int) -> float:
     return NORM[kid, d - 1] / (H ** (d + 2)) * dwq
 
 
+def gradient_factors(H: np.ndarray, kid: int, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-particle ``1 / H`` and ``C_d / H**(d + 2)`` for the ``(N,)`` support radii ``H``: with
+    them a gather pass takes ``F(r, H) = C_d / H**(d + 2) w'(q) / q`` (SPEC §2) as
+    ``cf * w_dwq_iq(r / H, H / r)[1]``, without a division or a power per pair."""
+    ih = 1.0 / H
+    cf = NORM[kid, d - 1] * ih
+    for _ in range(d + 1):
+        cf *= ih
+    return ih, cf
+
+
 @nb.njit(cache=True)
 def _vectorised(r, H, kid, d):
     n = r.size

@@ -1,19 +1,12 @@
-"""Generic compiled pair-loop drivers.
+"""Generic compiled pair-loop machinery: the gather driver :func:`gather_with` and the
+per-particle tables and permutations around it.
 
-A formulation supplies a *pair term*: a compiled function with the signature ``TERM_SIG``
-
-``term(dx, r, i, j, H, props, par, ipar, out_a, out_b)``
-
-that, for one pair ``(i, j)`` at minimum-image separation ``dx = r_i - r_j`` (``|dx| = r``), writes
-its contribution to particle ``i`` into ``out_a`` and to particle ``j`` into ``out_b`` (both of
-length ``nout``). ``props`` is an ``(N, k)`` table of per-particle inputs, ``par``/``ipar`` hold
-global float/integer parameters; by convention ``ipar[0]`` is the kernel id and ``ipar[1]`` the
-dimension. The driver owns iteration, accumulation and threading; it knows no physics.
-Each pair is visited once, so a term that writes ``out_b = -out_a`` conserves the summed quantity
-to rounding.
-
-Terms are passed as first-class functions (``numba.types.FunctionType``): a single compiled
-driver serves every term, and the compiled code is cached on disk.
+A formulation supplies a *pair term* ``term(s, t, dx, dy, dz, r2, props, par, kid, d, opt,
+acc) -> acc`` (inlined, see :func:`gather_with`) that adds neighbour ``t``'s contribution to
+slot ``s``'s tuple of sums; the driver owns iteration, threading and the minimum image, and
+knows no physics. Each pair is computed from both sides, so a term that is antisymmetric under
+``s <-> t`` conserves the summed quantity to rounding (the two sides are evaluated in their own
+order under the fast-math flags :data:`FAST`, so they are opposite to rounding, not bit for bit).
 """
 
 from __future__ import annotations
@@ -25,104 +18,9 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from .domain import min_image, nearest_image
+from .domain import nearest_image
 from .simd import tune_gathers
 from .threads import n_threads
-
-TERM_SIG = types.void(
-    types.float64[::1],  # dx
-    types.float64,  # r
-    types.int64,  # i
-    types.int64,  # j
-    types.float64[::1],  # H
-    types.float64[:, ::1],  # props
-    types.float64[::1],  # par
-    types.int64[::1],  # ipar
-    types.float64[::1],  # out_a
-    types.float64[::1],  # out_b
-)
-"""Signature of a pair term (see the module docstring)."""
-
-SUM = 0
-"""Reduction mode: add the contributions of all pairs."""
-MAX = 1
-"""Reduction mode: keep the largest contribution (initial value 0)."""
-
-_DRIVER_SIG = types.float64[:, ::1](
-    types.FunctionType(TERM_SIG),
-    types.int32[::1],
-    types.int32[::1],
-    types.float64[:, ::1],
-    types.float64[::1],
-    types.int64[::1],
-    types.float64[::1],
-    types.float64[:, ::1],
-    types.float64[::1],
-    types.int64[::1],
-    types.int64,
-    types.int64,
-    types.int64,
-)
-
-
-@nb.njit(inline="always")
-def pair_reduce_with(term, pi, pj, pos, length, periodic, H, props, par, ipar, nout, mode, nt):
-    """The loop of :func:`pair_reduce` (written once; inlined into its callers)."""
-    n, d = pos.shape
-    m = pi.size
-    acc = np.zeros((nt, n, nout))
-    chunk = (m + nt - 1) // nt
-    for t in nb.prange(nt):
-        dx = np.empty(d)
-        oa = np.empty(nout)
-        ob = np.empty(nout)
-        mine = acc[t]
-        for p in range(t * chunk, min(m, (t + 1) * chunk)):
-            i = pi[p]
-            j = pj[p]
-            r = min_image(pos, i, j, length, periodic, dx)
-            oa[:] = 0.0
-            ob[:] = 0.0
-            term(dx, r, i, j, H, props, par, ipar, oa, ob)
-            if mode == 0:
-                for k in range(nout):
-                    mine[i, k] += oa[k]
-                    mine[j, k] += ob[k]
-            else:
-                for k in range(nout):
-                    mine[i, k] = max(mine[i, k], oa[k])
-                    mine[j, k] = max(mine[j, k], ob[k])
-    return _combine(acc, mode)
-
-
-@nb.njit(inline="always")
-def _combine(acc, mode):
-    """Combine the per-thread accumulators in a fixed order (reproducible for a thread count)."""
-    nt, n, nout = acc.shape
-    if nt == 1:
-        return acc[0]
-    out = acc[0].copy()
-    for t in range(1, nt):
-        for i in range(n):
-            for k in range(nout):
-                if mode == 0:
-                    out[i, k] += acc[t, i, k]
-                else:
-                    out[i, k] = max(out[i, k], acc[t, i, k])
-    return out
-
-
-@nb.njit(_DRIVER_SIG, cache=True, parallel=True)
-def pair_reduce(term, pi, pj, pos, length, periodic, H, props, par, ipar, nout, mode, nt):
-    """Accumulate ``term`` over all pairs into an ``(N, nout)`` array (``mode`` SUM or MAX).
-
-    Threads work on contiguous chunks of the pair list with private accumulators, which are then
-    combined in a fixed order: the result is reproducible for a given thread count.
-    ``term`` is a first-class function: one compiled driver serves every term. The hot passes of
-    a step use :func:`gather_with` instead.
-    """
-    return pair_reduce_with(term, pi, pj, pos, length, periodic, H, props, par, ipar, nout, mode, nt)
-
 
 FAST = {"reassoc", "nsz", "arcp", "contract"}
 """numba ``fastmath`` flags of the gather passes: reassociation lets the compiler vectorise the

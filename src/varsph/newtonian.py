@@ -20,21 +20,25 @@ from functools import cache
 import numba as nb
 import numpy as np
 
-from .dissipation import Dissipation, dissipation_pair
+from .dissipation import DISSIPATIVE, IDEAL, TERMS, Dissipation, dissipation_pair, terms_option
 from .domain import Domain
 from .eos import IdealGas
 from .errors import ConfigError, StateError
-from .kernels import H_OVER_HDA, NORM, Kernel, kernel_F, w_dwq_iq
-from .loops import FAST, TERM_SIG, float_bits, gather_with, put_table, scatter_rows, uniform
+from .kernels import H_OVER_HDA, Kernel, gradient_factors, w_dwq_iq
+from .loops import FAST, float_bits, gather_with, put_table, scatter_rows, uniform
 from .memory import release_free_memory
-from .neighbours import NeighbourLists
 from .reference import Reference, get_reference
 from .simd import wide_vectors
-from .smoothing import Smoothing, check_settings, fixed_smoothing, resum, solve_smoothing_length
+from .smoothing import (
+    EQUAL_H,
+    NO_PSI,
+    Smoothing,
+    check_settings,
+    fixed_smoothing,
+    resum,
+    solve_smoothing_length,
+)
 from .threads import n_threads
-
-# Columns of the per-particle table handed to the pair terms.
-_M, _X, _Z, _PSI, _Q, _V = 0, 1, 2, 3, 4, 5
 
 
 @nb.njit(cache=True, inline="always")
@@ -46,48 +50,16 @@ def ideal_pair(F_a, F_b, x_a, x_b, z_a, z_b, psi_a, psi_b, Q_a, Q_b):
     return g_a, g_b, Q_a * g_a + Q_b * g_b
 
 
-@nb.njit(TERM_SIG, cache=True)
-def momentum_energy_term(dx, r, i, j, H, props, par, ipar, out_a, out_b):
-    """Pair term of SPEC §5: force ``m dv/dt`` (d components) and ``dy/dt`` on both particles.
-
-    ``G_ab = g_a r_ab`` with ``g_a = (x_b - z_b psi_a) F(r, H_a)``; the force on ``a`` is
-    ``-(Q_a g_a + Q_b g_b) r_ab`` and ``dy_a/dt = sum_b G_ab . v_ab`` (SPEC §3.2).
-    """
-    kid = ipar[0]
-    d = ipar[1]
-    g_a, g_b, s = ideal_pair(kernel_F(r, H[i], kid, d), kernel_F(r, H[j], kid, d),
-                             props[i, _X], props[j, _X], props[i, _Z], props[j, _Z],
-                             props[i, _PSI], props[j, _PSI], props[i, _Q], props[j, _Q])
-    vr = 0.0  # v_ab . r_ab
-    for k in range(d):
-        vr += (props[i, _V + k] - props[j, _V + k]) * dx[k]
-    for k in range(d):
-        f = -s * dx[k]
-        out_a[k] = f
-        out_b[k] = -f
-    out_a[d] = g_a * vr
-    out_b[d] = g_b * vr
-
-
 # Columns of the table of the step's gather force pass (:func:`force_gather_term`): the ideal
 # part's inputs, H, 1/H and C_d / H**(d+2), the dissipation inputs, the velocity (3 columns).
 _GM, _GX, _GZ, _GPSI, _GQ, _GH, _GIH, _GCF, _GRHO, _GC, _GP, _GU, _GALPHA, _GV = range(14)
 _GROWS = _GV + 3
 
 
-_IDEAL, _VISCOUS, _DISSIPATIVE = 0, 1, 2
-"""``opt & _TERMS`` of :func:`force_gather_term`: no dissipation, viscosity only, viscosity
-and conduction."""
-_TERMS = 3
 _MASS_WEIGHTS = 4
-"""Flag of ``opt``: the weights are the masses (``x = z = m``, the mass reference), so the
-table's ``x`` and ``z`` columns are not read."""
-_NO_PSI = 8
-"""Flag of ``opt``: ``psi = 0`` for every particle (fixed H), so its column is not read."""
-_EQUAL_H = 16
-"""Flag of ``opt``: every particle has the same ``H`` (a uniform fixed smoothing length), so
-``F(r, H_b) = F(r, H_a)``: the kernel factor is computed once and the neighbour's ``H``
-columns are not read."""
+"""Flag of ``opt`` (beside ``TERMS`` of :mod:`varsph.dissipation` and ``NO_PSI``, ``EQUAL_H``
+of :mod:`varsph.smoothing`): the weights are the masses (``x = z = m``, the mass
+reference), so the table's ``x`` and ``z`` columns are not read."""
 _EQUAL_ALPHA = 32
 """Flag of ``opt``: every particle has the same viscosity parameter (no switch), so
 ``alpha_ab = alpha_a`` and the neighbour's column is not read."""
@@ -102,40 +74,40 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     pair ``a = s``, ``b = t`` (together, so that the kernel factors and ``v_ab . r_ab`` are
     computed once), added to ``a`` only: ``m dv/dt`` (acc 0-2, ideal SPEC §5 plus viscous),
     ``dy/dt`` (3), ``m du/dt`` from viscosity (4) and conduction (5) (SPEC §7, ``par[0]`` the
-    conductivity parameter). ``opt & _TERMS`` says which dissipation terms are on: ``_IDEAL``
-    (none: the ideal part alone), ``_VISCOUS`` (viscosity) or ``_DISSIPATIVE`` (viscosity and
-    conduction); the terms left out are exact zeros. The flags ``_MASS_WEIGHTS``, ``_NO_PSI``,
-    ``_EQUAL_H`` and ``_EQUAL_ALPHA`` read ``m`` for ``x`` and ``z``, 0 for ``psi``, and
+    conductivity parameter). ``opt & TERMS`` says which dissipation terms are on: ``IDEAL``
+    (none: the ideal part alone), ``VISCOUS`` (viscosity) or ``DISSIPATIVE`` (viscosity and
+    conduction); the terms left out are exact zeros. The flags ``_MASS_WEIGHTS``, ``NO_PSI``,
+    ``EQUAL_H`` and ``_EQUAL_ALPHA`` read ``m`` for ``x`` and ``z``, 0 for ``psi``, and
     ``a``'s own ``H`` and ``alpha`` for ``b``'s: the same values, fewer columns gathered (and,
-    with ``_EQUAL_H``, one kernel factor computed instead of two). Every expression is
+    with ``EQUAL_H``, one kernel factor computed instead of two). Every expression is
     symmetric under ``a <-> b`` up to the sign of ``r_ab``, so the pair's force on ``b``
     (computed from ``b``) is the opposite one. Zero beyond ``max(H_a, H_b)``.
     """
     r = np.sqrt(r2)
     inv_r = 1.0 / max(r, 1e-300)  # (one division for both kernel factors and the viscosity)
     F_a = props[s, _GCF] * w_dwq_iq(r * props[s, _GIH], props[s, _GH] * inv_r, kid, d)[1]
-    if opt & _EQUAL_H:
+    if opt & EQUAL_H:
         F_b = F_a
     else:
         F_b = props[t, _GCF] * w_dwq_iq(r * props[t, _GIH], props[t, _GH] * inv_r, kid, d)[1]
     cx = _GM if opt & _MASS_WEIGHTS else _GX
     cz = _GM if opt & _MASS_WEIGHTS else _GZ
-    psi_s = 0.0 if opt & _NO_PSI else props[s, _GPSI]
-    psi_t = 0.0 if opt & _NO_PSI else props[t, _GPSI]
+    psi_s = 0.0 if opt & NO_PSI else props[s, _GPSI]
+    psi_t = 0.0 if opt & NO_PSI else props[t, _GPSI]
     g_a, g_b, sp = ideal_pair(F_a, F_b, props[s, cx], props[t, cx], props[s, cz], props[t, cz],
                               psi_s, psi_t, props[s, _GQ], props[t, _GQ])
     vr = ((props[s, _GV] - props[t, _GV]) * dx + (props[s, _GV + 1] - props[t, _GV + 1]) * dy
           + (props[s, _GV + 2] - props[t, _GV + 2]) * dz)
     heat = 0.0
     q = 0.0
-    if opt & _TERMS != _IDEAL:
+    if opt & TERMS != IDEAL:
         # (without a branch on the pair: alpha = 0 makes the viscous terms exact zeros)
         fv, heat, q = dissipation_pair(
             r, inv_r, vr, 0.5 * (F_a + F_b), props[s, _GM] * props[t, _GM],
             0.5 * (props[s, _GRHO] + props[t, _GRHO]),
             props[s, _GALPHA] if opt & _EQUAL_ALPHA else 0.5 * (props[s, _GALPHA] + props[t, _GALPHA]),
             props[s, _GC] + props[t, _GC], props[s, _GP] - props[t, _GP],
-            props[s, _GU] - props[t, _GU], par[0], opt & _TERMS == _DISSIPATIVE)
+            props[s, _GU] - props[t, _GU], par[0], opt & TERMS == DISSIPATIVE)
         sp += fv
     return (acc[0] - sp * dx, acc[1] - sp * dy, acc[2] - sp * dz, acc[3] + g_a * vr,
             acc[4] + heat, acc[5] + q)
@@ -145,20 +117,16 @@ def _force_options(diss: Dissipation | None, x: np.ndarray, z: np.ndarray, masse
                    sm: Smoothing, alpha: np.ndarray | None) -> int:
     """``opt`` of :func:`force_gather_term` for a state: the dissipation terms that are on and
     the flags that hold (the table then needs only the columns that this ``opt`` reads)."""
-    opt = _IDEAL if diss is None else _VISCOUS if diss.alpha_u == 0.0 else _DISSIPATIVE
+    opt = terms_option(diss) | sm.pass_flags()
     if x is masses and z is masses:
         opt |= _MASS_WEIGHTS
-    if not sm.psi.any():
-        opt |= _NO_PSI
-    if uniform(sm.H):  # (a uniform fixed H)
-        opt |= _EQUAL_H
     if diss is not None and uniform(alpha):  # (no switch)
         opt |= _EQUAL_ALPHA
     return opt
 
 
 @cache
-def _force_pass(kid: int, d: int, opt: int = _DISSIPATIVE):
+def _force_pass(kid: int, d: int, opt: int = DISSIPATIVE):
     """The compiled :func:`force_gather_term` pass for kernel ``kid`` in ``d`` dimensions with
     the dissipation terms and flags ``opt`` (each combination compiles once: they are
     constants)."""
@@ -192,13 +160,6 @@ def _signal_pass(kid: int, d: int):
         gather_with(signal_gather_term, (np.int64(0),), off, nbr, pos, length, inv_length, wrap,
                     props, par, kid, d, 0, out, np.empty(0, dtype=np.bool_), nt)
     return run
-
-
-def _lists_of(domain: Domain, positions: np.ndarray, sm: Smoothing) -> NeighbourLists:
-    """The neighbour lists of the smoothing's frame (built when its sums came from a pair list)."""
-    if sm.neighbour_lists() is None:
-        sm.lists = NeighbourLists.build(domain, sm.gather(positions), sm.gather(sm.H))
-    return sm.lists
 
 
 @dataclass
@@ -343,28 +304,25 @@ class NewtonianFormulation:
         if diss is not None and alpha is None:
             raise ConfigError("dissipation is on but no alpha (viscosity parameter) was given")
         # the pair pass gathers over the smoothing's neighbour lists (sorted frame, local memory)
-        lists = _lists_of(domain, positions, sm)
+        lists = sm.frame_lists(domain, positions)
         o = sm.order
         release_free_memory(n)  # (peak memory: before the table)
         opt = _force_options(diss, x, z, masses, sm, alpha)
         props = np.empty((n, _GROWS))  # (the sorted frame: slot s is particle o[s])
         props[:, _GV + d:] = 0.0  # (the velocity beyond the dimension)
-        ih = 1.0 / sm.H
-        cf = NORM[self.kernel.id, d - 1] * ih  # C_d / H**(d + 2)
-        for _ in range(d + 1):
-            cf *= ih
+        ih, cf = gradient_factors(sm.H, self.kernel.id, d)  # 1/H, C_d / H**(d + 2)
         # (the columns the pass reads: the others are left unwritten)
         columns = [(_GM, masses), (_GQ, Q), (_GH, sm.H), (_GIH, ih), (_GCF, cf),
                    (_GV, velocities)]
         if not opt & _MASS_WEIGHTS:
             columns += [(_GX, x), (_GZ, z)]
-        if not opt & _NO_PSI:
+        if not opt & NO_PSI:
             columns.append((_GPSI, sm.psi))
-        if opt & _TERMS != _IDEAL:
+        if opt & TERMS != IDEAL:
             # (alpha = 0 makes the viscous terms exact zeros where dissipation is off)
             columns += [(_GRHO, rho), (_GC, c),
                         (_GALPHA, alpha if diss is not None else np.zeros(n))]
-        if opt & _TERMS == _DISSIPATIVE:
+        if opt & TERMS == DISSIPATIVE:
             columns += [(_GP, P), (_GU, u)]
         put_table(props, columns, o)
         del columns, ih, cf  # (peak memory)
@@ -401,7 +359,7 @@ class NewtonianFormulation:
                      rates: Rates) -> np.ndarray:
         """Per-particle ``v_dt_a = max_b (c_a + c_b - 3 min(0, v_r))`` (SPEC §8), at least ``2 c_a``."""
         d = self.dimension
-        lists = _lists_of(domain, positions, rates.smoothing)
+        lists = rates.smoothing.frame_lists(domain, positions)
         o = rates.smoothing.order
         n = velocities.shape[0]
         props = np.zeros((n, 5))

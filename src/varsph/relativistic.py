@@ -28,19 +28,36 @@ particle and its conserved values. Nothing is floored.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cache
 
 import numba as nb
 import numpy as np
 
-from .dissipation import SR_NOUT_EXTRA, Dissipation, sr_dissipation_term, sr_props_table
+from .dissipation import (
+    DISSIPATIVE,
+    IDEAL,
+    TERMS,
+    Dissipation,
+    sr_dissipation_pair,
+    sr_lambda,
+    terms_option,
+)
 from .domain import Domain
 from .eos import ConformalGas, SRIdealGas, conformal_temperature, sr_ideal_enthalpy
 from .errors import ConfigError, ConvergenceError, StateError, unknown_name
-from .kernels import Kernel, kernel_F
-from .loops import MAX, SUM, TERM_SIG, pair_reduce
-from .newtonian import default_eta
+from .kernels import Kernel, gradient_factors, w_dwq_iq
+from .loops import FAST, float_bits, gather_with, put_table, scatter_rows
+from .newtonian import default_eta, ideal_pair
 from .reference import SRReference, get_sr_reference
-from .smoothing import Smoothing, check_settings, fixed_smoothing, resum, solve_smoothing_length
+from .smoothing import (
+    EQUAL_H,
+    NO_PSI,
+    Smoothing,
+    check_settings,
+    fixed_smoothing,
+    resum,
+    solve_smoothing_length,
+)
 from .threads import SERIAL_BELOW, n_threads, threads_for
 
 SREos = SRIdealGas | ConformalGas
@@ -782,69 +799,105 @@ def conserved_from_primitive(eos: SREos, v: np.ndarray, n: np.ndarray | None = N
 # --------------------------------------------------------------------------------------------
 # the SR formulation (SPEC §6.1-6.3)
 
-# Columns of the per-particle table handed to the SR pair term.
-_X, _Z, _PSI, _Q, _V = 0, 1, 2, 3, 4
+# Columns of the table of the SR force pass (:func:`sr_force_gather_term`), one row per slot:
+# the ideal part's inputs (SPEC §6.3: x, z, psi, Q = P x / y**2), H, 1/H and C_d / H**(d+2),
+# the dissipation's (SPEC §7: nu, N, w, P, eps + P, c_s, the conducted u, alpha), then the
+# three-velocity (3 columns, zero beyond the dimension).
+(_TX, _TZ, _TPSI, _TQ, _TH, _TIH, _TCF, _TNU, _TN, _TW, _TP, _TEPS_P, _TC, _TU, _TALPHA,
+ _TV) = range(16)
+_TCOLUMNS = _TV + 3
+_NOUT = 7
+"""Accumulators of the SR force pass: ``nu dS/dt`` (3, ideal plus viscous), ``nu de/dt``
+(ideal plus viscous), ``dy/dt``, the viscous heating and the conduction (``nu`` times each)."""
 
 
-@nb.njit(TERM_SIG, cache=True)
-def sr_momentum_energy_term(dx, r, i, j, H, props, par, ipar, out_a, out_b):
-    """Pair term of SPEC §6.3 for general weights ``x, z``; ``nout = d + 2``.
+@nb.njit(inline="always")
+def sr_force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
+    """The SR pair term, gather form (contract of :func:`varsph.loops.gather_with`), for the
+    pair ``a = s``, ``b = t``, added to ``a`` only.
 
-    With ``g_a = (x_b - z_b psi_a) F(r, H_a)``, ``g_b = (x_a - z_a psi_b) F(r, H_b)`` (so that
-    ``(x_b - z_b psi_a) Y_ab(H_a) = g_a r_ab``) and ``Q = P x / y**2``:
-
-    * ``nu_a dS_a/dt += -(Q_a g_a + Q_b g_b) r_ab`` (columns ``0..d-1``);
-    * ``nu_a de_a/dt += -(Q_a g_a v_b + Q_b g_b v_a) . r_ab`` (column ``d``);
-    * ``dy_a/dt += g_a v_ab . r_ab`` (column ``d + 1``, SPEC §3.2).
-
-    The first two are written to ``b`` with the opposite sign (``r_ba = -r_ab``), so
-    ``sum nu S`` and ``sum nu e`` are conserved to rounding, and the force is along ``r_ab``
-    (angular momentum, SPEC §3.1).
+    SPEC §6.3 with the generic weights through :func:`~varsph.newtonian.ideal_pair` (``g_a =
+    (x_b - z_b psi_a) F(r, H_a)``, ``s = Q_a g_a + Q_b g_b``): ``nu_a dS_a/dt += -s r_ab``,
+    ``nu_a de_a/dt += -(Q_a g_a v_b + Q_b g_b v_a) . r_ab``, ``dy_a/dt += g_a v_ab . r_ab``;
+    with ``opt & TERMS`` not ``IDEAL`` the SR viscosity (and with ``DISSIPATIVE`` the
+    conduction) of :func:`~varsph.dissipation.sr_dissipation_pair` (SPEC §7), ``par[0]`` the
+    conductivity parameter. Flags ``NO_PSI`` and ``EQUAL_H`` (:mod:`varsph.smoothing`) read 0
+    for ``psi`` and ``a``'s ``H`` for ``b``'s. Every expression is symmetric under ``a <-> b``
+    up to the sign of ``r_ab``, so ``b``'s pass gives the opposite force and energy flux:
+    ``sum nu S`` and ``sum nu e`` are conserved to rounding. Zero beyond ``max(H_a, H_b)``.
     """
-    kid = ipar[0]
-    d = ipar[1]
-    g_a = (props[j, _X] - props[j, _Z] * props[i, _PSI]) * kernel_F(r, H[i], kid, d)
-    g_b = (props[i, _X] - props[i, _Z] * props[j, _PSI]) * kernel_F(r, H[j], kid, d)
-    qa = props[i, _Q] * g_a
-    qb = props[j, _Q] * g_b
-    s = qa + qb
-    va_r = 0.0  # v_a . r_ab
-    vb_r = 0.0  # v_b . r_ab
-    for k in range(d):
-        va_r += props[i, _V + k] * dx[k]
-        vb_r += props[j, _V + k] * dx[k]
-    for k in range(d):
-        f = -s * dx[k]
-        out_a[k] = f
-        out_b[k] = -f
-    de = -(qa * vb_r + qb * va_r)
-    out_a[d] = de
-    out_b[d] = -de
-    vr = va_r - vb_r
-    out_a[d + 1] = g_a * vr
-    out_b[d + 1] = g_b * vr
+    r = np.sqrt(r2)
+    inv_r = 1.0 / max(r, 1e-300)
+    F_a = props[s, _TCF] * w_dwq_iq(r * props[s, _TIH], props[s, _TH] * inv_r, kid, d)[1]
+    if opt & EQUAL_H:
+        F_b = F_a
+    else:
+        F_b = props[t, _TCF] * w_dwq_iq(r * props[t, _TIH], props[t, _TH] * inv_r, kid, d)[1]
+    psi_s = 0.0 if opt & NO_PSI else props[s, _TPSI]
+    psi_t = 0.0 if opt & NO_PSI else props[t, _TPSI]
+    Q_s = props[s, _TQ]
+    Q_t = props[t, _TQ]
+    g_a, g_b, sp = ideal_pair(F_a, F_b, props[s, _TX], props[t, _TX], props[s, _TZ],
+                              props[t, _TZ], psi_s, psi_t, Q_s, Q_t)
+    va_r = props[s, _TV] * dx + props[s, _TV + 1] * dy + props[s, _TV + 2] * dz  # v_a . r_ab
+    vb_r = props[t, _TV] * dx + props[t, _TV + 1] * dy + props[t, _TV + 2] * dz  # v_b . r_ab
+    de = -(Q_s * g_a * vb_r + Q_t * g_b * va_r)
+    heat = 0.0
+    q = 0.0
+    if opt & TERMS != IDEAL:
+        fc, de_v, heat, q = sr_dissipation_pair(
+            r, inv_r, va_r, vb_r, 0.5 * (F_a + F_b), props[s, _TNU] * props[t, _TNU],
+            0.5 * (props[s, _TN] + props[t, _TN]), 0.5 * (props[s, _TW] + props[t, _TW]),
+            0.5 * (props[s, _TALPHA] + props[t, _TALPHA]), props[s, _TC], props[t, _TC],
+            props[s, _TP] - props[t, _TP], 0.5 * (props[s, _TEPS_P] + props[t, _TEPS_P]),
+            props[s, _TU] - props[t, _TU], par[0], opt & TERMS == DISSIPATIVE)
+        sp += fc
+        de += de_v
+    return (acc[0] - sp * dx, acc[1] - sp * dy, acc[2] - sp * dz, acc[3] + de,
+            acc[4] + g_a * (va_r - vb_r), acc[5] + heat, acc[6] + q)
 
 
-@nb.njit(cache=True, inline="always")
-def _lambda_along(props, k, dx, r, d):
-    """``max |(v_par +- c) / (1 +- v_par c)|`` for particle ``k``, ``v_par = v_k . dx / r``."""
-    vpar = 0.0
-    if r > 0.0:
-        for m in range(d):
-            vpar += props[k, 1 + m] * dx[m]
-        vpar /= r
-    c = props[k, 0]
-    return max(abs((vpar + c) / (1.0 + vpar * c)), abs((vpar - c) / (1.0 - vpar * c)))
+@cache
+def _sr_force_pass(kid: int, d: int, opt: int):
+    """The compiled :func:`sr_force_gather_term` pass for kernel ``kid`` in ``d`` dimensions
+    with the terms and flags ``opt`` (compile-time constants: each combination compiles once)."""
+    @nb.njit(cache=True, parallel=True, fastmath=FAST)
+    def run(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
+        gather_with(sr_force_gather_term, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), off, nbr, pos,
+                    length, inv_length, wrap, props, par, kid, d, opt, out,
+                    np.empty(0, dtype=np.bool_), nt)
+    return run
 
 
-@nb.njit(TERM_SIG, cache=True)
-def sr_signal_speed_term(dx, r, i, j, H, props, par, ipar, out_a, out_b):
-    """``v_dt = lambda_a + lambda_b`` for the time step (SPEC §8), with the relativistic
-    characteristic speeds ``lambda_k`` along ``e_ab`` (SPEC §7). ``props = [c_s, v]``."""
-    d = ipar[1]
-    s = _lambda_along(props, i, dx, r, d) + _lambda_along(props, j, dx, r, d)
-    out_a[0] = s
-    out_b[0] = s
+@nb.njit(inline="always")
+def sr_speeds_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
+    """The SR time step's two maxima over the pairs within ``max(H_a, H_b)`` (gather form;
+    columns: sound speed, H, three-velocity), as the bits of the floats
+    (:func:`varsph.loops.float_bits`; the pass's output is read as float64):
+    ``lambda_a + lambda_b`` with the characteristic speeds along ``e_ab`` (SPEC §7-8,
+    :func:`~varsph.dissipation.sr_lambda`), and the closing rate ``max(0, -v_ab . r_ab) / r_ab**2``
+    of the approach limit (:meth:`RelativisticFormulation.approach_timestep`)."""
+    inv_r = 1.0 / max(np.sqrt(r2), 1e-300)
+    va_r = props[s, 2] * dx + props[s, 3] * dy + props[s, 4] * dz
+    vb_r = props[t, 2] * dx + props[t, 3] * dy + props[t, 4] * dz
+    lam = sr_lambda(va_r * inv_r, props[s, 0]) + sr_lambda(vb_r * inv_r, props[t, 0])
+    closing = max(0.0, vb_r - va_r) * inv_r * inv_r
+    h = max(props[s, 1], props[t, 1])
+    inside = r2 < h * h
+    # (both >= 0: maxima on the bits, integer reductions that vectorise; a NaN still comes out)
+    return (max(acc[0], float_bits(abs(lam if inside else 0.0))),
+            max(acc[1], float_bits(abs(closing if inside else 0.0))))
+
+
+@cache
+def _sr_speeds_pass(kid: int, d: int):
+    """The compiled :func:`sr_speeds_gather_term` pass."""
+    @nb.njit(cache=True, parallel=True, fastmath=FAST)
+    def run(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
+        gather_with(sr_speeds_gather_term, (np.int64(0), np.int64(0)), off, nbr, pos, length,
+                    inv_length, wrap, props, par, kid, d, 0, out, np.empty(0, dtype=np.bool_),
+                    nt)
+    return run
 
 
 BASES: dict[str, type] = {"baryon": SRIdealGas, "entropy": ConformalGas}
@@ -916,11 +969,13 @@ class RelativisticFormulation:
 
     The state of a particle is its position ``r``, canonical momentum per base ``S`` (``p = nu S``),
     its fixed amount ``nu`` of the base quantity and, for the Gamma-law gas, its entropy constant
-    ``K`` (``P = K n**Gamma``, constant in ideal flow). Each evaluation smooths the weights,
-    recovers the primitives from ``(N, S, K)`` (:func:`recover_entropy`) and applies the pair
-    term :func:`sr_momentum_energy_term` once per pair. With ``dissipation`` the state carries
-    the energy per base instead of ``K`` (energy form, :func:`recover_energy`) and the pair term
-    :func:`~varsph.dissipation.sr_dissipation_term` adds the SR viscosity and conductivity.
+    ``K`` (``P = K n**Gamma``, constant in ideal flow). Each evaluation smooths the weights (the
+    engine's H solve, as for the Newtonian formulation), recovers the primitives from
+    ``(N, S, K)`` (:func:`recover_entropy`) and runs the gather force pass
+    :func:`sr_force_gather_term` over the smoothing's neighbour lists. With ``dissipation`` the
+    state carries the energy per base instead of ``K`` (energy form, :func:`recover_energy`) and
+    the same pass adds the SR viscosity and conductivity
+    (:func:`~varsph.dissipation.sr_dissipation_pair`).
 
     Parameters
     ----------
@@ -994,6 +1049,11 @@ class RelativisticFormulation:
             raise ConfigError("dual_energy needs the energy form of the Gamma-law gas "
                               "(base='baryon' with dissipation)")
         self.dual_energy = float(dual_energy)
+        self.density_evaluations = 0
+        """Density and primitive-recovery evaluations so far (each H solve or reused smoothing
+        with its recovery: :meth:`evaluate`, :meth:`velocity`); for benchmarks and reports."""
+        self.force_passes = 0
+        """Force passes so far (:meth:`evaluate`)."""
 
     @property
     def gamma(self) -> float | None:
@@ -1212,40 +1272,48 @@ class RelativisticFormulation:
                 et = np.array(thermal, dtype=np.float64)
                 e = self._energy_from_thermal(et)
             Q = prim.P * x / sm.y**2  # SPEC §6.3
-            props = np.empty((n_p, _V + d))
-            props[:, _X] = x
-            props[:, _Z] = z
-            props[:, _PSI] = sm.psi
-            props[:, _Q] = Q
-            props[:, _V:] = prim.v
-            length = np.where(domain.periodic, domain.length, 1.0)
-            ipar = np.array([self.kernel.id, d], dtype=np.int64)
-            out = pair_reduce(sr_momentum_energy_term, sm.pi, sm.pj, pos, length,
-                              domain.periodic_int, sm.H, props, np.zeros(1), ipar, d + 2, SUM,
-                              n_threads())
             c = self.sound_speed(prim)
+            # the pair pass gathers over the smoothing's neighbour lists (sorted frame)
+            lists = sm.frame_lists(domain, pos)
+            opt = terms_option(diss) | sm.pass_flags()
+            props = np.empty((n_p, _TCOLUMNS))  # (the sorted frame: slot s is particle o[s])
+            props[:, _TV + d:] = 0.0  # (the velocity beyond the dimension)
+            ih, cf = gradient_factors(sm.H, self.kernel.id, d)  # 1/H, C_d / H**(d + 2)
+            # (the columns the pass reads: the others are left unwritten)
+            columns = [(_TX, x), (_TZ, z), (_TQ, Q), (_TH, sm.H), (_TIH, ih), (_TCF, cf),
+                       (_TV, prim.v)]
+            if not opt & NO_PSI:
+                columns.append((_TPSI, sm.psi))
             if diss is not None:
                 if isinstance(self.eos, SRIdealGas):  # SPEC §7: u = E - 1
                     u_cond, eps_P = prim.u, prim.n * prim.w
                 else:  # conformal: u = E = eps / n, eps = 3 P
                     u_cond, eps_P = 3.0 * prim.P / prim.n, 4.0 * prim.P
-                tab = sr_props_table(nu, N, prim.w, prim.P, eps_P, c, u_cond, alpha, prim.v)
-                dd = pair_reduce(sr_dissipation_term, sm.pi, sm.pj, pos, length,
-                                 domain.periodic_int, sm.H, tab, np.array([diss.alpha_u]), ipar,
-                                 d + SR_NOUT_EXTRA, SUM, n_threads())
-        dy = out[:, d + 1]
+                columns += [(_TNU, nu), (_TN, N), (_TW, prim.w), (_TP, prim.P),
+                            (_TEPS_P, eps_P), (_TC, c), (_TU, u_cond), (_TALPHA, alpha)]
+            put_table(props, columns, sm.order)
+            del columns, ih, cf
+            par = np.array([0.0 if diss is None else diss.alpha_u])
+            out_s = np.empty((n_p, _NOUT))  # (every row is written)
+            self.force_passes += 1
+            _sr_force_pass(self.kernel.id, d, opt)(*lists.arrays(), props, par, out_s,
+                                                    n_threads())
+            del props
+            out = scatter_rows(out_s, sm.order)
+            del out_s
+        dy = out[:, 4]
         div_v = -dy / sm.y  # lab-frame divergence -(1/N) dN/dt (SPEC §7)
-        rates = SRRates(dS_dt=out[:, :d] / nu[:, None], de_dt=out[:, d] / nu, N=N,
+        # (with dissipation the momentum and energy columns include the viscous parts)
+        rates = SRRates(dS_dt=out[:, :d] / nu[:, None], de_dt=out[:, 3] / nu, N=N,
                         dN_dt=nu / x * dy, n=prim.n, v=prim.v, lorentz=prim.gamma, P=prim.P,
                         w=prim.w, e=e, e_tilde=et, sound_speed=c, smoothing_length=sm.H, x=x,
                         z=z, div_v=div_v, smoothing=sm, primitives=prim)
         if diss is None:
             rates.dthermal_dt = np.zeros(n_p)
             return rates
-        rates.dS_dt = rates.dS_dt + dd[:, :d] / nu[:, None]
-        rates.viscous_heating = dd[:, d + 1] / nu
-        rates.conduction = dd[:, d + 2] / nu
-        rates.de_dt = rates.de_dt + dd[:, d] / nu + rates.conduction
+        rates.viscous_heating = out[:, 5] / nu
+        rates.conduction = out[:, 6] / nu
+        rates.de_dt = rates.de_dt + rates.conduction
         rates.dthermal_dt = rates.de_dt
         rates.alpha = alpha
         with np.errstate(divide="ignore"):  # c = 0 (cold gas): no decay, tau = inf
@@ -1282,6 +1350,7 @@ class RelativisticFormulation:
         """Checked inputs, weights, smoothing, ``N`` and primitives: ``(pos, nu, x, z, sm, N, prim)``."""
         pos, S, nu, K = self._check_inputs(positions, S, nu, thermal)
         x, z, sm = self._smoothing_for(domain, pos, S, nu, K, H, x, smoothing)
+        self.density_evaluations += 1
         N = nu * sm.y / x  # SPEC §6.1
         _check_density(N)
         return pos, nu, x, z, sm, N, self.primitives(N, S, K, entropy)
@@ -1394,18 +1463,39 @@ class RelativisticFormulation:
     def signal_speed(self, domain: Domain, positions: np.ndarray, rates: SRRates) -> np.ndarray:
         """Per-particle ``v_dt_a = max_b (lambda_a + lambda_b) <= 2`` (SPEC §8), at least
         ``2 (|v_a| + c_a) / (1 + |v_a| c_a)`` (the largest ``lambda_a`` over directions)."""
-        props = np.ascontiguousarray(np.column_stack([rates.sound_speed, rates.v]))
-        sm = rates.smoothing
-        length = np.where(domain.periodic, domain.length, 1.0)
-        with threads_for(props.shape[0]):
-            out = pair_reduce(sr_signal_speed_term, sm.pi, sm.pj,
-                              np.ascontiguousarray(positions, dtype=np.float64), length,
-                              domain.periodic_int, sm.H, props, np.zeros(1),
-                              np.array([self.kernel.id, self.dimension], dtype=np.int64), 1, MAX,
-                              n_threads())
         speed = np.sqrt(np.sum(rates.v**2, axis=1))
         c = rates.sound_speed
-        return np.maximum(out[:, 0], 2.0 * (speed + c) / (1.0 + speed * c))
+        return np.maximum(self._pair_speeds(domain, positions, rates)[:, 0],
+                          2.0 * (speed + c) / (1.0 + speed * c))
+
+    def approach_timestep(self, domain: Domain, positions: np.ndarray, rates: SRRates,
+                          fraction: float = 0.1) -> float:
+        """Largest step in which no neighbour pair closes more than ``fraction`` of its
+        separation: ``fraction / max max(0, -v_ab . r_ab) / r_ab**2`` over the pairs within
+        ``max(H_a, H_b)``, with the velocities of ``rates``.
+
+        The CFL step allows a pair approaching at nearly twice the speed of light to close
+        most of its separation in one step; in a cold ultra-relativistic collision (the wall
+        shock with ``W0 >= 100``) that makes the first explicit steps overshoot. The limit
+        binds only there.
+        """
+        rate = self._pair_speeds(domain, positions, rates)[:, 1]
+        top = float(rate.max()) if rate.size else 0.0
+        return fraction / top if top > 0.0 else np.inf
+
+    def _pair_speeds(self, domain: Domain, positions: np.ndarray, rates: SRRates) -> np.ndarray:
+        """``(N, 2)``: per particle the largest ``lambda_a + lambda_b`` and the largest
+        closing rate over its pairs within ``max(H_a, H_b)`` (:func:`sr_speeds_gather_term`)."""
+        sm = rates.smoothing
+        n = rates.v.shape[0]
+        props = np.zeros((n, 5))
+        put_table(props, [(0, rates.sound_speed), (1, sm.H), (2, rates.v)], sm.order)
+        out_s = np.zeros((n, 2))
+        with threads_for(n):
+            lists = sm.frame_lists(domain, positions)
+            _sr_speeds_pass(self.kernel.id, self.dimension)(*lists.arrays(), props, np.zeros(1),
+                                                           out_s.view(np.int64), n_threads())
+        return scatter_rows(out_s, sm.order)  # (written as bits)
 
     def timestep(self, domain: Domain, positions: np.ndarray, rates: SRRates,
                  courant: float = 0.3) -> float:

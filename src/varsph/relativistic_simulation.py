@@ -21,7 +21,7 @@ from .dissipation import Dissipation
 from .domain import Domain
 from .eos import ConformalGas, SRIdealGas
 from .errors import ConfigError, StateError
-from .integrators import approach_timestep, sr_integrator
+from .integrators import sr_integrator
 from .relativistic import DUAL_ENERGY_ETA, RelativisticFormulation, SRRates, SRState
 from .simulation import Simulation, _as_array, dissipation_settings, estimate_smoothing_length
 
@@ -211,8 +211,7 @@ class RelativisticSimulation(Simulation, regime="relativistic"):
         rates = self._step_rates if self._step_rates is not None else self.rates()
         dt = self.formulation.timestep(self.domain, self.state.positions, rates, self.courant)
         dt = min(dt, self.rate_limit(rates))
-        sm = rates.smoothing
-        dt = min(dt, approach_timestep(self.domain, self.state.positions, rates.v, sm.pi, sm.pj, sm.H))
+        dt = min(dt, self.formulation.approach_timestep(self.domain, self.state.positions, rates))
         if not (dt > 0.0 and np.isfinite(dt)):
             raise StateError(f"time step {dt!r} at t={self.state.time:.6g} is not positive")
         return dt

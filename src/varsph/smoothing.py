@@ -27,6 +27,14 @@ from .loops import FAST, gather_with, put_table, scatter_rows, take_rows, unifor
 from .neighbours import NeighbourLists, cell_order
 from .threads import n_threads
 
+NO_PSI = 8
+"""Flag of a force pass's ``opt``: ``psi = 0`` for every particle (fixed H), so its column is
+not read."""
+EQUAL_H = 16
+"""Flag of a force pass's ``opt``: every particle has the same ``H`` (a uniform fixed
+smoothing length), so ``F(r, H_b) = F(r, H_a)``: the kernel factor is computed once and the
+neighbour's ``H`` columns are not read."""
+
 
 @dataclass
 class Smoothing:
@@ -103,6 +111,21 @@ class Smoothing:
             self.lists = NeighbourLists.build(domain, pos, self.gather(self.H))
             self.lists_wider = False
         return self.lists
+
+    def pass_flags(self) -> int:
+        """The flags ``NO_PSI`` and ``EQUAL_H`` of a force pass's ``opt`` that hold for these
+        sums (``psi = 0`` everywhere; one ``H`` for all)."""
+        return (NO_PSI if not self.psi.any() else 0) | (EQUAL_H if uniform(self.H) else 0)
+
+    def frame_lists(self, domain: Domain, positions: np.ndarray) -> NeighbourLists:
+        """The neighbour lists of the frame for the gather passes: :meth:`neighbour_lists`, or
+        lists built for ``positions`` (``(N, d)``, particle order) where there are none."""
+        lists = self.neighbour_lists()
+        if lists is None:
+            self.lists = lists = NeighbourLists.build(domain, self.gather(positions),
+                                                      self.gather(self.H))
+            self.lists_wider = False
+        return lists
 
     @property
     def pi(self) -> np.ndarray:
