@@ -63,3 +63,28 @@ def test_bench_cli(tmp_path, capsys):
                  "--json", str(path)]) == 0
     assert "updates/s" in capsys.readouterr().out
     assert json.loads(path.read_text())[0]["n"] == 343
+
+
+def test_sr_bench_cli_reports_the_leapfrog_iterations(tmp_path, capsys):
+    """`varsph bench --regime sr` writes one record per case with the SR and Newtonian step
+    medians, their ratio, and the work per step: the generalised leapfrog's kick and drift
+    iterations (at least one each; a force pass per kick iteration and the closing kick, a
+    density evaluation for each of those, each drift iteration and the drift's first velocity),
+    and for Heun's method two density evaluations and two force passes (the first stage's rates
+    are those the last step ended with)."""
+    path = tmp_path / "sr.json"
+    assert main(["bench", "--regime", "sr", "--n", "256", "--dimension", "2", "--threads", "1",
+                 "--repeats", "1", "--case", "baryon-ideal", "--case", "entropy-dissipative",
+                 "--json", str(path)]) == 0
+    assert "ratio" in capsys.readouterr().out
+    ideal, diss = json.loads(path.read_text())
+    assert ideal["n"] == diss["n"] == 256 and ideal["dimension"] == 2
+    assert ideal["integrator"] == "sr_leapfrog" and diss["integrator"] == "sr_heun"
+    assert ideal["kick_iterations"] >= 1 and ideal["drift_iterations"] >= 1
+    assert ideal["force_passes_per_step"] == ideal["kick_iterations"] + 1
+    assert ideal["density_evaluations_per_step"] == ideal["kick_iterations"] + ideal["drift_iterations"] + 2
+    assert diss["kick_iterations"] is None
+    assert diss["density_evaluations_per_step"] == diss["force_passes_per_step"] == 2
+    for r in (ideal, diss):
+        assert r["step_median_s"] > 0.0 and r["newtonian_step_median_s"] > 0.0
+        assert r["sr_over_newtonian"] == r["step_median_s"] / r["newtonian_step_median_s"]

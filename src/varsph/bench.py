@@ -1,4 +1,6 @@
-"""Throughput of a full Newtonian step (``varsph bench``; benchmarks, never tests).
+"""Throughput of a full Newtonian step (``varsph bench``; benchmarks, never tests), and of a
+special-relativistic step against the Newtonian one (``varsph bench --regime sr``,
+:func:`bench_sr_steps`).
 
 A 3-D periodic box on a perturbed cubic lattice (about 57 neighbours with M4 and eta = 2.4), ideal
 gas at rest with small random velocities, artificial viscosity and conductivity with the switch.
@@ -45,6 +47,7 @@ from . import newtonian, smoothing
 from ._version import __version__
 from .memory import manage_process_heap
 from .problems import lattice
+from .relativistic_simulation import RelativisticSimulation
 from .simulation import Simulation
 from .threads import set_threads
 
@@ -226,6 +229,108 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
             "phases": {p: float(np.median([ph.get(p, 0.0) for ph in phases[t]])) for p in PHASES},
             "versions": _versions(),
         })
+    return records
+
+
+SR_CASES = ("baryon-ideal", "entropy-ideal", "baryon-dissipative", "entropy-dissipative")
+"""Cases of :func:`bench_sr_steps`: the base (``baryon``: Gamma-law gas, ``K = 1``; ``entropy``:
+the conformal gas) and the flow (``ideal``: generalised leapfrog; ``dissipative``: SR
+viscosity and conduction with the switch, Heun's method)."""
+
+
+def make_sr_box(n: int, dimension: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, int]:
+    """Positions and three-velocities of the SR benchmark box: ``side**d ~ n`` particles on a
+    perturbed lattice in the periodic ``[0, 1)^d``, velocities ``N(0, 0.05)`` per axis [c]."""
+    side = max(4, int(round(n ** (1.0 / dimension))))
+    rng = np.random.default_rng(seed)
+    pos = lattice.cubic([side] * dimension, np.zeros(dimension), np.ones(dimension))
+    pos = np.mod(pos + rng.uniform(-0.1, 0.1, pos.shape) / side, 1.0)
+    vel = rng.normal(0.0, 0.05, pos.shape)
+    return np.ascontiguousarray(pos), np.ascontiguousarray(vel), pos.shape[0]
+
+
+def bench_sr_steps(n: int, dimension: int = 2, case: str = "baryon-ideal", threads: int = 1,
+                   repeats: int = 5, seed: int = 0) -> dict[str, Any]:
+    """Time ``repeats`` special-relativistic steps (after a warm-up step) of a ``dimension``-D
+    periodic box of ``n`` particles (:func:`make_sr_box`, equal ``nu``, M4), and a Newtonian
+    step (ideal gas, no dissipation) of the same particles, taking turns step by step.
+
+    The record gives both medians and their ratio, and per SR step the density evaluations
+    (H solve or reused smoothing, with the primitive recovery) and force passes, and for the
+    generalised leapfrog the iterations of its kick and drift fixed points (medians).
+    """
+    if case not in SR_CASES:
+        raise ValueError(f"case must be one of {SR_CASES}, got {case!r}")
+    base, flow = case.split("-")
+    manage_process_heap()
+    set_threads(int(threads))
+    pos, vel, N = make_sr_box(n, dimension, seed)
+    box = np.ones(dimension)
+    sr = RelativisticSimulation.from_primitives(pos, vel, np.full(N, 1.0 / N), dimension=dimension,
+                                                K=np.ones(N) if base == "baryon" else None,
+                                                box=box, periodic=True, base=base,
+                                                dissipation=flow == "dissipative")
+    newt = Simulation.from_arrays(pos, vel, 1.0 / N, 1.5, dimension=dimension, box=box,
+                                  periodic=True)
+    form = sr.formulation
+    sr.step()  # (warm-up, compilation on a first start)
+    newt.step()
+    t_sr, t_nw, evals, forces, kick, drift = [], [], [], [], [], []
+    for _ in range(max(1, int(repeats))):
+        e0, f0 = form.density_evaluations, form.force_passes
+        t = time.perf_counter()
+        sr.step()
+        t_sr.append(time.perf_counter() - t)
+        evals.append(form.density_evaluations - e0)
+        forces.append(form.force_passes - f0)
+        its = getattr(sr.integrator, "iterations", None)
+        if its is not None:
+            kick.append(its[0])
+            drift.append(its[1])
+        t = time.perf_counter()
+        newt.step()
+        t_nw.append(time.perf_counter() - t)
+    med, med_n = float(np.median(t_sr)), float(np.median(t_nw))
+    return {
+        "regime": "sr", "case": case, "dimension": dimension, "n": N, "threads": int(threads),
+        "repeats": len(t_sr), "integrator": sr.integrator.name,
+        "step_median_s": med, "step_times_s": t_sr, "particle_updates_per_s": N / med,
+        "newtonian_step_median_s": med_n, "sr_over_newtonian": med / med_n,
+        "density_evaluations_per_step": float(np.median(evals)),
+        "force_passes_per_step": float(np.median(forces)),
+        "kick_iterations": float(np.median(kick)) if kick else None,
+        "drift_iterations": float(np.median(drift)) if drift else None,
+        "versions": _versions(),
+    }
+
+
+def run_sr_bench(sizes: list[int], dimensions: list[int], cases: list[str], threads: list[int],
+                 repeats: int = 5, json_path: str | Path | None = None,
+                 quiet: bool = False) -> list[dict[str, Any]]:
+    """:func:`bench_sr_steps` for every size, dimension, case and thread count; prints a table
+    and optionally writes the records as JSON."""
+    say = (lambda *a, **k: None) if quiet else print
+    say(f"{'N':>8} {'d':>1} {'case':>19} {'thr':>3} {'SR [s]':>8} {'Newt [s]':>8} {'ratio':>6} "
+        f"{'updates/s':>10} {'evals':>5} {'forces':>6} {'kick':>4} {'drift':>5}")
+    records = []
+    for n in sizes:
+        for d in dimensions:
+            for case in cases:
+                for t in threads:
+                    r = bench_sr_steps(n, d, case, t, repeats)
+                    records.append(r)
+                    k = "-" if r["kick_iterations"] is None else f"{r['kick_iterations']:.0f}"
+                    dr = "-" if r["drift_iterations"] is None else f"{r['drift_iterations']:.0f}"
+                    say(f"{r['n']:>8} {d:>1} {case:>19} {t:>3} {r['step_median_s']:>8.4f} "
+                        f"{r['newtonian_step_median_s']:>8.4f} {r['sr_over_newtonian']:>6.2f} "
+                        f"{r['particle_updates_per_s']:>10.3e} "
+                        f"{r['density_evaluations_per_step']:>5.0f} "
+                        f"{r['force_passes_per_step']:>6.0f} {k:>4} {dr:>5}", flush=True)
+    v = _versions()
+    say(f"python {v['python']}, numpy {v['numpy']}, numba {v['numba']}, varsph {v['varsph']}; "
+        "regime sr (ratio: SR step over the Newtonian step of the same particles)")
+    if json_path is not None:
+        Path(json_path).write_text(json.dumps(records, indent=2))
     return records
 
 

@@ -139,7 +139,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import run_bench  # (start-up time: see the imports above)
+    from .bench import SR_CASES, run_bench, run_sr_bench  # (start-up time: see the imports above)
 
     for n in args.n:
         if n < 64:
@@ -147,6 +147,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     for t in args.threads:
         if t < 1:
             raise ConfigError(f"--threads must be >= 1, got {t}")
+    if args.regime == "sr":
+        for d in args.dimension:
+            if d not in (1, 2, 3):
+                raise ConfigError(f"--dimension must be 1, 2 or 3, got {d}")
+        cases = args.case or list(SR_CASES)
+        for c in cases:
+            if c not in SR_CASES:
+                raise ConfigError(f"--case must be one of {', '.join(SR_CASES)}, got {c!r}")
+        run_sr_bench(args.n, args.dimension, cases, args.threads, repeats=args.repeats,
+                     json_path=args.json)
+        return 0
     run_bench(args.n, args.threads, repeats=args.repeats, json_path=args.json, mode=args.mode,
               shuffle=args.shuffle, compile_times=not args.no_start_times)
     return 0
@@ -192,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="validation", help="output folder for report.md and figures")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_validate)
-    p = sub.add_parser("bench", help="time a full 3-D Newtonian step (benchmark table, JSON)")
+    p = sub.add_parser("bench", help="time a full 3-D Newtonian step, or SR steps (--regime sr): table, JSON")
     p.add_argument("--n", type=int, nargs="+", default=[10_000, 100_000], help="particle numbers")
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
     p.add_argument("--repeats", type=int, default=5, help="timed steps per record (median, min)")
@@ -202,6 +213,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shuffle", action="store_true", help="randomise the particle order first")
     p.add_argument("--no-start-times", action="store_true",
                    help="skip timing a first (compiling) and second (cached) start in subprocesses")
+    p.add_argument("--regime", choices=["newtonian", "sr"], default="newtonian",
+                   help="sr: time special-relativistic steps against the Newtonian step of the "
+                   "same particles (periodic box; --dimension, --case)")
+    p.add_argument("--dimension", type=int, nargs="+", default=[2, 3],
+                   help="with --regime sr: dimensions (default 2 3)")
+    p.add_argument("--case", action="append",
+                   help="with --regime sr: baryon-ideal, entropy-ideal, baryon-dissipative or "
+                   "entropy-dissipative (repeatable; default all)")
     p.set_defaults(func=_cmd_bench)
     return ap
 
