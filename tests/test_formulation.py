@@ -94,8 +94,9 @@ def test_T4_force_is_minus_gradient_of_hamiltonian(reference, d, fixed_h):
     assert worst <= 1e-6
 
 
-@pytest.mark.parametrize("reference, dissipation", [("mass", False), ("energy", True)])
-@pytest.mark.parametrize("d", DIMS)
+@pytest.mark.parametrize("d, reference, dissipation",
+                         [(1, "energy", False), (2, "energy", False), (3, "energy", False),
+                          (3, "mass", True), (3, "entropy", True)])
 def test_T2_production_pair_forces_are_opposite_to_rounding(d, reference, dissipation):
     """Two particles, each the other's only neighbour (fixed H): the production force pass
     gives the pair's force on ``a`` (computed from ``a``'s side) and on ``b`` (from ``b``'s).
@@ -104,18 +105,18 @@ def test_T2_production_pair_forces_are_opposite_to_rounding(d, reference, dissip
     pass is compiled with fast-math flags (contraction into fused multiply-adds, reassociation),
     so the two forces are opposite to rounding, not bit for bit. With psi = 0 (fixed H) the
     terms of ``Q_a g_a + Q_b g_b`` (and of the viscosity) have one sign, so no cancellation
-    magnifies it: ``|F_a + F_b| <= 8 eps |F_a|`` (measured: at most 1.6 eps). ``F_b`` from ``b``'s
-    own H differing from ``a``'s, or equal (the pass's equal-H variant)."""
+    magnifies it: ``|F_a + F_b| <= 8 eps |F_a|`` (measured: at most 1.6 eps). (The cases are the
+    pass variants other tests compile too: each variant is a compile.)"""
     rng = np.random.default_rng(11 + d)
     eps = np.finfo(np.float64).eps
     worst = 0.0
-    for trial in range(24):
+    for _ in range(24):
         dx = rng.normal(size=d)
         dx *= rng.uniform(0.2, 0.9) / np.linalg.norm(dx)
         a = 0.1 * rng.normal(size=d)
         pos = np.array([a, a + dx])
         r = float(np.linalg.norm(dx))
-        H = np.full(2, 1.5 * r) if trial % 3 == 0 else r * rng.uniform(1.05, 1.9, 2)
+        H = r * rng.uniform(1.05, 1.9, 2)
         sim = varsph.Simulation.from_arrays(pos, rng.normal(0.0, 0.5, (2, d)),
                                             rng.uniform(0.5, 1.5, 2), rng.uniform(0.5, 1.5, 2),
                                             dimension=d, reference=reference, fixed_h=True,

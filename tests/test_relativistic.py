@@ -62,15 +62,15 @@ def rates(form, dom, st):
 
 
 def two_particle_rates(d: int, rng, base: str = "baryon", dissipation=None):
-    """Rates of two particles, each the other's only neighbour (fixed H, different or equal
-    radii), with random velocities (``|v|`` up to 0.95), base amounts and entropy constants:
+    """Rates of two particles, each the other's only neighbour (fixed H, different radii), with
+    random velocities (``|v|`` up to 0.95), base amounts and entropy constants:
     ``(state, rates)`` of the production passes."""
     dx = rng.normal(size=d)
     dx *= rng.uniform(0.2, 0.9) / np.linalg.norm(dx)
     a = 0.1 * rng.normal(size=d)
     pos = np.array([a, a + dx])
     r = float(np.linalg.norm(dx))
-    H = np.full(2, 1.5 * r) if rng.random() < 0.3 else r * rng.uniform(1.05, 1.9, 2)
+    H = r * rng.uniform(1.05, 1.9, 2)
     v = rng.normal(size=(2, d))
     v *= (rng.uniform(0.0, 0.95, 2) / np.linalg.norm(v, axis=1))[:, None]
     nu = rng.uniform(0.5, 1.5, 2)

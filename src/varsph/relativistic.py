@@ -50,8 +50,6 @@ from .loops import FAST, float_bits, gather_with, put_table, scatter_rows
 from .newtonian import default_eta, ideal_pair
 from .reference import SRReference, get_sr_reference
 from .smoothing import (
-    EQUAL_H,
-    NO_PSI,
     Smoothing,
     check_settings,
     fixed_smoothing,
@@ -821,24 +819,19 @@ def sr_force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     ``nu_a de_a/dt += -(Q_a g_a v_b + Q_b g_b v_a) . r_ab``, ``dy_a/dt += g_a v_ab . r_ab``;
     with ``opt & TERMS`` not ``IDEAL`` the SR viscosity (and with ``DISSIPATIVE`` the
     conduction) of :func:`~varsph.dissipation.sr_dissipation_pair` (SPEC §7), ``par[0]`` the
-    conductivity parameter. Flags ``NO_PSI`` and ``EQUAL_H`` (:mod:`varsph.smoothing`) read 0
-    for ``psi`` and ``a``'s ``H`` for ``b``'s. Every expression is symmetric under ``a <-> b``
+    conductivity parameter (no column-saving flags as in the Newtonian pass: each variant is
+    a compile, and fixed-H SR runs are rare). Every expression is symmetric under ``a <-> b``
     up to the sign of ``r_ab``, so ``b``'s pass gives the opposite force and energy flux:
     ``sum nu S`` and ``sum nu e`` are conserved to rounding. Zero beyond ``max(H_a, H_b)``.
     """
     r = np.sqrt(r2)
     inv_r = 1.0 / max(r, 1e-300)
     F_a = props[s, _TCF] * w_dwq_iq(r * props[s, _TIH], props[s, _TH] * inv_r, kid, d)[1]
-    if opt & EQUAL_H:
-        F_b = F_a
-    else:
-        F_b = props[t, _TCF] * w_dwq_iq(r * props[t, _TIH], props[t, _TH] * inv_r, kid, d)[1]
-    psi_s = 0.0 if opt & NO_PSI else props[s, _TPSI]
-    psi_t = 0.0 if opt & NO_PSI else props[t, _TPSI]
+    F_b = props[t, _TCF] * w_dwq_iq(r * props[t, _TIH], props[t, _TH] * inv_r, kid, d)[1]
     Q_s = props[s, _TQ]
     Q_t = props[t, _TQ]
     g_a, g_b, sp = ideal_pair(F_a, F_b, props[s, _TX], props[t, _TX], props[s, _TZ],
-                              props[t, _TZ], psi_s, psi_t, Q_s, Q_t)
+                              props[t, _TZ], props[s, _TPSI], props[t, _TPSI], Q_s, Q_t)
     va_r = props[s, _TV] * dx + props[s, _TV + 1] * dy + props[s, _TV + 2] * dz  # v_a . r_ab
     vb_r = props[t, _TV] * dx + props[t, _TV + 1] * dy + props[t, _TV + 2] * dz  # v_b . r_ab
     de = -(Q_s * g_a * vb_r + Q_t * g_b * va_r)
@@ -858,11 +851,13 @@ def sr_force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
 
 
 @cache
-def _sr_force_pass(kid: int, d: int, opt: int):
-    """The compiled :func:`sr_force_gather_term` pass for kernel ``kid`` in ``d`` dimensions
-    with the terms and flags ``opt`` (compile-time constants: each combination compiles once)."""
+def _sr_force_pass(kid: int, opt: int):
+    """The compiled :func:`sr_force_gather_term` pass for kernel ``kid`` with the terms ``opt``
+    (compile-time constants: each combination compiles once). The dimension ``d`` is an
+    argument: the term reads it only in the kernel (the M4 kernel not at all), and each
+    variant compiled is 15-30 s of a cold start (the test suite's, a user's first run)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
-    def run(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
+    def run(off, nbr, pos, length, inv_length, wrap, props, par, out, d, nt):
         gather_with(sr_force_gather_term, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), off, nbr, pos,
                     length, inv_length, wrap, props, par, kid, d, opt, out,
                     np.empty(0, dtype=np.bool_), nt)
@@ -889,15 +884,12 @@ def sr_speeds_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
             max(acc[1], float_bits(abs(closing if inside else 0.0))))
 
 
-@cache
-def _sr_speeds_pass(kid: int, d: int):
-    """The compiled :func:`sr_speeds_gather_term` pass."""
-    @nb.njit(cache=True, parallel=True, fastmath=FAST)
-    def run(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
-        gather_with(sr_speeds_gather_term, (np.int64(0), np.int64(0)), off, nbr, pos, length,
-                    inv_length, wrap, props, par, kid, d, 0, out, np.empty(0, dtype=np.bool_),
-                    nt)
-    return run
+@nb.njit(cache=True, parallel=True, fastmath=FAST)
+def _sr_speeds_pass(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
+    """The compiled :func:`sr_speeds_gather_term` pass (it reads neither the kernel nor the
+    dimension: one compiled pass for all)."""
+    gather_with(sr_speeds_gather_term, (np.int64(0), np.int64(0)), off, nbr, pos, length,
+                inv_length, wrap, props, par, 0, 3, 0, out, np.empty(0, dtype=np.bool_), nt)
 
 
 BASES: dict[str, type] = {"baryon": SRIdealGas, "entropy": ConformalGas}
@@ -1275,15 +1267,13 @@ class RelativisticFormulation:
             c = self.sound_speed(prim)
             # the pair pass gathers over the smoothing's neighbour lists (sorted frame)
             lists = sm.frame_lists(domain, pos)
-            opt = terms_option(diss) | sm.pass_flags()
+            opt = terms_option(diss)
             props = np.empty((n_p, _TCOLUMNS))  # (the sorted frame: slot s is particle o[s])
             props[:, _TV + d:] = 0.0  # (the velocity beyond the dimension)
             ih, cf = gradient_factors(sm.H, self.kernel.id, d)  # 1/H, C_d / H**(d + 2)
             # (the columns the pass reads: the others are left unwritten)
-            columns = [(_TX, x), (_TZ, z), (_TQ, Q), (_TH, sm.H), (_TIH, ih), (_TCF, cf),
-                       (_TV, prim.v)]
-            if not opt & NO_PSI:
-                columns.append((_TPSI, sm.psi))
+            columns = [(_TX, x), (_TZ, z), (_TPSI, sm.psi), (_TQ, Q), (_TH, sm.H), (_TIH, ih),
+                       (_TCF, cf), (_TV, prim.v)]
             if diss is not None:
                 if isinstance(self.eos, SRIdealGas):  # SPEC §7: u = E - 1
                     u_cond, eps_P = prim.u, prim.n * prim.w
@@ -1296,8 +1286,8 @@ class RelativisticFormulation:
             par = np.array([0.0 if diss is None else diss.alpha_u])
             out_s = np.empty((n_p, _NOUT))  # (every row is written)
             self.force_passes += 1
-            _sr_force_pass(self.kernel.id, d, opt)(*lists.arrays(), props, par, out_s,
-                                                    n_threads())
+            _sr_force_pass(self.kernel.id, opt)(*lists.arrays(), props, par, out_s, d,
+                                                 n_threads())
             del props
             out = scatter_rows(out_s, sm.order)
             del out_s
@@ -1493,8 +1483,8 @@ class RelativisticFormulation:
         out_s = np.zeros((n, 2))
         with threads_for(n):
             lists = sm.frame_lists(domain, positions)
-            _sr_speeds_pass(self.kernel.id, self.dimension)(*lists.arrays(), props, np.zeros(1),
-                                                           out_s.view(np.int64), n_threads())
+            _sr_speeds_pass(*lists.arrays(), props, np.zeros(1), out_s.view(np.int64),
+                            n_threads())
         return scatter_rows(out_s, sm.order)  # (written as bits)
 
     def timestep(self, domain: Domain, positions: np.ndarray, rates: SRRates,
