@@ -1450,16 +1450,20 @@ class RelativisticFormulation:
         cons = conserved_from_primitive(self.eos, v, n=n, T=self.eos.temperature(n))
         return S, cons.e, H
 
-    def signal_speed(self, domain: Domain, positions: np.ndarray, rates: SRRates) -> np.ndarray:
+    def signal_speed(self, domain: Domain, positions: np.ndarray, rates: SRRates,
+                     pair_speeds: np.ndarray | None = None) -> np.ndarray:
         """Per-particle ``v_dt_a = max_b (lambda_a + lambda_b) <= 2`` (SPEC §8), at least
-        ``2 (|v_a| + c_a) / (1 + |v_a| c_a)`` (the largest ``lambda_a`` over directions)."""
+        ``2 (|v_a| + c_a) / (1 + |v_a| c_a)`` (the largest ``lambda_a`` over directions).
+        ``pair_speeds``: the result of :meth:`pair_speeds` for these rates, if at hand."""
+        if pair_speeds is None:
+            pair_speeds = self.pair_speeds(domain, positions, rates)
         speed = np.sqrt(np.sum(rates.v**2, axis=1))
         c = rates.sound_speed
-        return np.maximum(self._pair_speeds(domain, positions, rates)[:, 0],
-                          2.0 * (speed + c) / (1.0 + speed * c))
+        return np.maximum(pair_speeds[:, 0], 2.0 * (speed + c) / (1.0 + speed * c))
 
     def approach_timestep(self, domain: Domain, positions: np.ndarray, rates: SRRates,
-                          fraction: float = 0.1) -> float:
+                          fraction: float = 0.1,
+                          pair_speeds: np.ndarray | None = None) -> float:
         """Largest step in which no neighbour pair closes more than ``fraction`` of its
         separation: ``fraction / max max(0, -v_ab . r_ab) / r_ab**2`` over the pairs within
         ``max(H_a, H_b)``, with the velocities of ``rates``.
@@ -1467,13 +1471,15 @@ class RelativisticFormulation:
         The CFL step allows a pair approaching at nearly twice the speed of light to close
         most of its separation in one step; in a cold ultra-relativistic collision (the wall
         shock with ``W0 >= 100``) that makes the first explicit steps overshoot. The limit
-        binds only there.
+        binds only there. ``pair_speeds``: as for :meth:`signal_speed`.
         """
-        rate = self._pair_speeds(domain, positions, rates)[:, 1]
+        if pair_speeds is None:
+            pair_speeds = self.pair_speeds(domain, positions, rates)
+        rate = pair_speeds[:, 1]
         top = float(rate.max()) if rate.size else 0.0
         return fraction / top if top > 0.0 else np.inf
 
-    def _pair_speeds(self, domain: Domain, positions: np.ndarray, rates: SRRates) -> np.ndarray:
+    def pair_speeds(self, domain: Domain, positions: np.ndarray, rates: SRRates) -> np.ndarray:
         """``(N, 2)``: per particle the largest ``lambda_a + lambda_b`` and the largest
         closing rate over its pairs within ``max(H_a, H_b)`` (:func:`sr_speeds_gather_term`)."""
         sm = rates.smoothing
@@ -1488,12 +1494,13 @@ class RelativisticFormulation:
         return scatter_rows(out_s, sm.order)  # (written as bits)
 
     def timestep(self, domain: Domain, positions: np.ndarray, rates: SRRates,
-                 courant: float = 0.3) -> float:
-        """``dt = C min_a H_a / v_dt_a`` (SPEC §8); ``C = 0.3`` by default."""
+                 courant: float = 0.3, pair_speeds: np.ndarray | None = None) -> float:
+        """``dt = C min_a H_a / v_dt_a`` (SPEC §8); ``C = 0.3`` by default. ``pair_speeds``:
+        as for :meth:`signal_speed`."""
         if not (0.0 < courant <= 1.0):
             raise ConfigError(f"courant must be in (0, 1], got {courant!r}")
-        return float(courant * np.min(rates.smoothing_length / self.signal_speed(domain, positions,
-                                                                                 rates)))
+        vdt = self.signal_speed(domain, positions, rates, pair_speeds)
+        return float(courant * np.min(rates.smoothing_length / vdt))
 
     def totals(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None) -> dict:

@@ -209,9 +209,11 @@ class RelativisticSimulation(Simulation, regime="relativistic"):
         if self.dt is not None:
             return self.dt
         rates = self._step_rates if self._step_rates is not None else self.rates()
-        dt = self.formulation.timestep(self.domain, self.state.positions, rates, self.courant)
+        form, pos = self.formulation, self.state.positions
+        speeds = form.pair_speeds(self.domain, pos, rates)  # (one pass for both limits)
+        dt = form.timestep(self.domain, pos, rates, self.courant, pair_speeds=speeds)
         dt = min(dt, self.rate_limit(rates))
-        dt = min(dt, self.formulation.approach_timestep(self.domain, self.state.positions, rates))
+        dt = min(dt, form.approach_timestep(self.domain, pos, rates, pair_speeds=speeds))
         if not (dt > 0.0 and np.isfinite(dt)):
             raise StateError(f"time step {dt!r} at t={self.state.time:.6g} is not positive")
         return dt
