@@ -62,3 +62,14 @@ def reversal_error(d: int, reference: str, steps: int = 100) -> tuple[float, flo
     x0, v0 = x0[sim.ids], v0[sim.ids]  # (by particle id: the steps may have changed the order)
     return (float(np.abs(sim.state.positions - x0).max() / size),
             float(np.abs(sim.state.velocities + v0).max() / np.abs(v0).max()))
+
+
+def two_particle_pair(rng, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Positions ``(2, d)`` of a pair at a random separation (0.2-0.9) in a random direction,
+    and fixed support radii ``(2,)`` between 1.05 and 1.9 times it (each particle the other's
+    only neighbour, radii unequal)."""
+    dx = rng.normal(size=d)
+    dx *= rng.uniform(0.2, 0.9) / np.linalg.norm(dx)
+    a = 0.1 * rng.normal(size=d)
+    r = float(np.linalg.norm(dx))
+    return np.array([a, a + dx]), r * rng.uniform(1.05, 1.9, 2)

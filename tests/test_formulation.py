@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _helpers import REFERENCES, random_set
+from _helpers import REFERENCES, random_set, two_particle_pair
 
 import varsph
 from varsph.smoothing import constraint_residual
@@ -111,12 +111,7 @@ def test_T2_production_pair_forces_are_opposite_to_rounding(d, reference, dissip
     eps = np.finfo(np.float64).eps
     worst = 0.0
     for _ in range(24):
-        dx = rng.normal(size=d)
-        dx *= rng.uniform(0.2, 0.9) / np.linalg.norm(dx)
-        a = 0.1 * rng.normal(size=d)
-        pos = np.array([a, a + dx])
-        r = float(np.linalg.norm(dx))
-        H = r * rng.uniform(1.05, 1.9, 2)
+        pos, H = two_particle_pair(rng, d)
         sim = varsph.Simulation.from_arrays(pos, rng.normal(0.0, 0.5, (2, d)),
                                             rng.uniform(0.5, 1.5, 2), rng.uniform(0.5, 1.5, 2),
                                             dimension=d, reference=reference, fixed_h=True,

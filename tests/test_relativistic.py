@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _helpers import two_particle_pair
 
 from varsph.domain import Domain
 from varsph.eos import ConformalGas, SRIdealGas
@@ -65,12 +66,7 @@ def two_particle_rates(d: int, rng, base: str = "baryon", dissipation=None):
     """Rates of two particles, each the other's only neighbour (fixed H, different radii), with
     random velocities (``|v|`` up to 0.95), base amounts and entropy constants:
     ``(state, rates)`` of the production passes."""
-    dx = rng.normal(size=d)
-    dx *= rng.uniform(0.2, 0.9) / np.linalg.norm(dx)
-    a = 0.1 * rng.normal(size=d)
-    pos = np.array([a, a + dx])
-    r = float(np.linalg.norm(dx))
-    H = r * rng.uniform(1.05, 1.9, 2)
+    pos, H = two_particle_pair(rng, d)
     v = rng.normal(size=(2, d))
     v *= (rng.uniform(0.0, 0.95, 2) / np.linalg.norm(v, axis=1))[:, None]
     nu = rng.uniform(0.5, 1.5, 2)

@@ -33,20 +33,22 @@ def jittered_lattice(rng, d: int) -> np.ndarray:
     return (grid + 0.5 + rng.uniform(-0.3, 0.3, grid.shape)) / side
 
 
+def positions(rng, d: int, periodic: bool):
+    """``(positions, box, periodic)`` of a case: the jittered lattice in the periodic unit box,
+    or open: a jittered 1-D lattice on [-2, 2], Gaussian points in 2-D and 3-D."""
+    if periodic:
+        return jittered_lattice(rng, d), [1.0] * d, True
+    n = SIZES[d]
+    if d == 1:
+        dx = 4.0 / n
+        return (-2.0 + (np.arange(n) + 0.5 + rng.uniform(-0.3, 0.3, n)) * dx)[:, None], None, False
+    return rng.normal(0.0, 1.0, (n, d)), None, False
+
+
 def newtonian_set(d: int, reference: str, dissipation: bool, periodic: bool, seed: int):
     rng = np.random.default_rng(seed)
-    n = SIZES[d]
-    if periodic:
-        pos = jittered_lattice(rng, d)
-        n = pos.shape[0]
-        box, per = [1.0] * d, True
-    elif d == 1:
-        dx = 4.0 / n
-        pos = (-2.0 + (np.arange(n) + 0.5 + rng.uniform(-0.3, 0.3, n)) * dx)[:, None]
-        box, per = None, False
-    else:
-        pos = rng.normal(0.0, 1.0, (n, d))
-        box, per = None, False
+    pos, box, per = positions(rng, d, periodic)
+    n = pos.shape[0]
     m = rng.uniform(0.5, 1.5, n)
     u = rng.uniform(0.5, 1.5, n)
     v = rng.normal(0.0, 0.3, (n, d))
@@ -59,18 +61,8 @@ def newtonian_set(d: int, reference: str, dissipation: bool, periodic: bool, see
 
 def sr_set(d: int, base: str, reference: str, dissipation: bool, periodic: bool, seed: int):
     rng = np.random.default_rng(seed)
-    n = SIZES[d]
-    if periodic:
-        pos = jittered_lattice(rng, d)
-        n = pos.shape[0]
-        box, per = [1.0] * d, True
-    elif d == 1:
-        dx = 4.0 / n
-        pos = (-2.0 + (np.arange(n) + 0.5 + rng.uniform(-0.3, 0.3, n)) * dx)[:, None]
-        box, per = None, False
-    else:
-        pos = rng.normal(0.0, 1.0, (n, d))
-        box, per = None, False
+    pos, box, per = positions(rng, d, periodic)
+    n = pos.shape[0]
     nu = rng.uniform(0.5, 1.5, n)
     K = rng.uniform(0.5, 1.5, n) if base == "baryon" else None
     dirs = rng.normal(size=(n, d))
