@@ -50,10 +50,60 @@ def ideal_pair(F_a, F_b, x_a, x_b, z_a, z_b, psi_a, psi_b, Q_a, Q_b):
     return g_a, g_b, Q_a * g_a + Q_b * g_b
 
 
-# Columns of the table of the step's gather force pass (:func:`force_gather_term`): the ideal
-# part's inputs, H, 1/H and C_d / H**(d+2), the dissipation inputs, the velocity (3 columns).
-_GM, _GX, _GZ, _GPSI, _GQ, _GH, _GIH, _GCF, _GRHO, _GC, _GP, _GU, _GALPHA, _GV = range(14)
-_GROWS = _GV + 3
+# Columns of the table of the force pass (:func:`force_gather_term`), one row per slot of the
+# sorted frame. Plain module-level ints: numba reads them as compile-time constants, so a
+# named column costs what a literal index does. Where an ``opt`` flag lets the pass read
+# fewer columns, those are left unwritten (:meth:`NewtonianFormulation.evaluate`).
+_COL_MASS = 0
+"""``m_a`` (SPEC §4); also ``x`` and ``z`` with ``_MASS_WEIGHTS`` (the mass reference)."""
+_COL_VOLUME_WEIGHT = 1
+"""``x_a``, the volume weight of ``y_a = sum_b x_b W(r_ab, H_a)`` (SPEC §5)."""
+_COL_CONSTRAINT_WEIGHT = 2
+"""``z_a``, the weight of the smoothing-length constraint (SPEC §3.2)."""
+_COL_PSI = 3
+"""``psi_a``, the grad-h term of ``G_ab = (x_b - z_b psi_a) Y_ab(H_a)`` (SPEC §3.2)."""
+_COL_PRESSURE_FACTOR = 4
+"""``Q_a = P_a x_a / y_a**2``, the pressure factor of the equation of motion (SPEC §5)."""
+_COL_H = 5
+"""``H_a``, the support radius (SPEC §2)."""
+_COL_INV_H = 6
+"""``1 / H_a``: ``q = r / H`` without a division (:func:`varsph.kernels.gradient_factors`)."""
+_COL_GRADIENT_NORM = 7
+"""``C_d / H_a**(d+2)``, the factor of ``F(r, H_a)`` (SPEC §2;
+:func:`varsph.kernels.gradient_factors`)."""
+_COL_DENSITY = 8
+"""``rho_a = m_a y_a / x_a`` (SPEC §5), for the pair mean ``rho_ab`` of the dissipation (§7)."""
+_COL_SOUND_SPEED = 9
+"""``c_a``, for the viscosity's signal speed ``c_a + c_b - 3 v_r`` (SPEC §7)."""
+_COL_PRESSURE = 10
+"""``P_a``, for the conduction's signal speed ``sqrt(|P_a - P_b| / rho_ab)`` (SPEC §7)."""
+_COL_INTERNAL_ENERGY = 11
+"""``u_a``, the conducted quantity (SPEC §7)."""
+_COL_ALPHA = 12
+"""``alpha_a``, the viscosity parameter (SPEC §7)."""
+_COL_VELOCITY = 13
+"""``v_a``, 3 columns (zero beyond the dimension), for ``v_ab . r_ab`` (SPEC §5, §7)."""
+_FORCE_COLUMNS = _COL_VELOCITY + 3
+
+# Accumulators of the force pass (its output columns, in the order of the term's tuple).
+_OUT_FORCE = 0
+"""``m_a dv_a/dt``, 3 columns: the ideal part (SPEC §5) plus the viscous one (SPEC §7)."""
+_OUT_DY_DT = 3
+"""``dy_a/dt = sum_b G_ab . v_ab`` (SPEC §3.2): ``m du/dt = Q dy/dt`` and ``div v``."""
+_OUT_VISCOUS_HEATING = 4
+"""``m_a du_a/dt`` from the viscosity (SPEC §7)."""
+_OUT_CONDUCTION = 5
+"""``m_a du_a/dt`` from the conduction (SPEC §7)."""
+_FORCE_OUTPUTS = 6
+
+# Columns of the table of the signal-speed pass (:func:`signal_gather_term`).
+_SIG_SOUND_SPEED = 0
+"""``c_a`` (SPEC §8: ``v_dt = c_a + c_b - 3 min(0, v_ab . e_ab)``)."""
+_SIG_H = 1
+"""``H_a``: the pairs within ``max(H_a, H_b)`` count."""
+_SIG_VELOCITY = 2
+"""``v_a``, 3 columns (zero beyond the dimension)."""
+_SIGNAL_COLUMNS = _SIG_VELOCITY + 3
 
 
 _MASS_WEIGHTS = 4
@@ -85,30 +135,38 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """
     r = np.sqrt(r2)
     inv_r = 1.0 / max(r, 1e-300)  # (one division for both kernel factors and the viscosity)
-    F_a = props[s, _GCF] * w_dwq_iq(r * props[s, _GIH], props[s, _GH] * inv_r, kid, d)[1]
+    F_a = props[s, _COL_GRADIENT_NORM] * w_dwq_iq(r * props[s, _COL_INV_H],
+                                                  props[s, _COL_H] * inv_r, kid, d)[1]
     if opt & EQUAL_H:
         F_b = F_a
     else:
-        F_b = props[t, _GCF] * w_dwq_iq(r * props[t, _GIH], props[t, _GH] * inv_r, kid, d)[1]
-    cx = _GM if opt & _MASS_WEIGHTS else _GX
-    cz = _GM if opt & _MASS_WEIGHTS else _GZ
-    psi_s = 0.0 if opt & NO_PSI else props[s, _GPSI]
-    psi_t = 0.0 if opt & NO_PSI else props[t, _GPSI]
+        F_b = props[t, _COL_GRADIENT_NORM] * w_dwq_iq(r * props[t, _COL_INV_H],
+                                                      props[t, _COL_H] * inv_r, kid, d)[1]
+    cx = _COL_MASS if opt & _MASS_WEIGHTS else _COL_VOLUME_WEIGHT
+    cz = _COL_MASS if opt & _MASS_WEIGHTS else _COL_CONSTRAINT_WEIGHT
+    psi_s = 0.0 if opt & NO_PSI else props[s, _COL_PSI]
+    psi_t = 0.0 if opt & NO_PSI else props[t, _COL_PSI]
     g_a, g_b, sp = ideal_pair(F_a, F_b, props[s, cx], props[t, cx], props[s, cz], props[t, cz],
-                              psi_s, psi_t, props[s, _GQ], props[t, _GQ])
-    vr = ((props[s, _GV] - props[t, _GV]) * dx + (props[s, _GV + 1] - props[t, _GV + 1]) * dy
-          + (props[s, _GV + 2] - props[t, _GV + 2]) * dz)
+                              psi_s, psi_t, props[s, _COL_PRESSURE_FACTOR],
+                              props[t, _COL_PRESSURE_FACTOR])
+    cv = _COL_VELOCITY
+    vr = ((props[s, cv] - props[t, cv]) * dx + (props[s, cv + 1] - props[t, cv + 1]) * dy
+          + (props[s, cv + 2] - props[t, cv + 2]) * dz)
     heat = 0.0
     q = 0.0
     if opt & TERMS != IDEAL:
         # (without a branch on the pair: alpha = 0 makes the viscous terms exact zeros)
+        alpha_ab = (props[s, _COL_ALPHA] if opt & _EQUAL_ALPHA
+                    else 0.5 * (props[s, _COL_ALPHA] + props[t, _COL_ALPHA]))
         fv, heat, q = dissipation_pair(
-            r, inv_r, vr, 0.5 * (F_a + F_b), props[s, _GM] * props[t, _GM],
-            0.5 * (props[s, _GRHO] + props[t, _GRHO]),
-            props[s, _GALPHA] if opt & _EQUAL_ALPHA else 0.5 * (props[s, _GALPHA] + props[t, _GALPHA]),
-            props[s, _GC] + props[t, _GC], props[s, _GP] - props[t, _GP],
-            props[s, _GU] - props[t, _GU], par[0], opt & TERMS == DISSIPATIVE)
+            r, inv_r, vr, 0.5 * (F_a + F_b), props[s, _COL_MASS] * props[t, _COL_MASS],
+            0.5 * (props[s, _COL_DENSITY] + props[t, _COL_DENSITY]), alpha_ab,
+            props[s, _COL_SOUND_SPEED] + props[t, _COL_SOUND_SPEED],
+            props[s, _COL_PRESSURE] - props[t, _COL_PRESSURE],
+            props[s, _COL_INTERNAL_ENERGY] - props[t, _COL_INTERNAL_ENERGY], par[0],
+            opt & TERMS == DISSIPATIVE)
         sp += fv
+    # (the order of _OUT_FORCE (3), _OUT_DY_DT, _OUT_VISCOUS_HEATING, _OUT_CONDUCTION)
     return (acc[0] - sp * dx, acc[1] - sp * dy, acc[2] - sp * dz, acc[3] + g_a * vr,
             acc[4] + heat, acc[5] + q)
 
@@ -143,10 +201,12 @@ def signal_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """``v_dt = c_a + c_b - 3 min(0, v_ab . e_ab)`` over pairs within ``max(H_a, H_b)`` (SPEC
     §8), the maximum kept (gather form; columns: sound speed, H, velocity), as the bits of
     the float (:func:`varsph.loops.float_bits`; the pass's output is read as float64)."""
-    vr = ((props[s, 2] - props[t, 2]) * dx + (props[s, 3] - props[t, 3]) * dy
-          + (props[s, 4] - props[t, 4]) * dz)
-    v = props[s, 0] + props[t, 0] - 3.0 * min(0.0, vr) / max(np.sqrt(r2), 1e-300)
-    h = max(props[s, 1], props[t, 1])
+    cv = _SIG_VELOCITY
+    vr = ((props[s, cv] - props[t, cv]) * dx + (props[s, cv + 1] - props[t, cv + 1]) * dy
+          + (props[s, cv + 2] - props[t, cv + 2]) * dz)
+    v = (props[s, _SIG_SOUND_SPEED] + props[t, _SIG_SOUND_SPEED]
+         - 3.0 * min(0.0, vr) / max(np.sqrt(r2), 1e-300))
+    h = max(props[s, _SIG_H], props[t, _SIG_H])
     # (v >= 0: the maximum is taken on the bits of |v|, an integer reduction that vectorises;
     # abs clears the sign of a zero and of a NaN, which then still comes out)
     return (max(acc[0], float_bits(abs(v if r2 < h * h else 0.0))),)
@@ -308,43 +368,43 @@ class NewtonianFormulation:
         o = sm.order
         release_free_memory(n)  # (peak memory: before the table)
         opt = _force_options(diss, x, z, masses, sm, alpha)
-        props = np.empty((n, _GROWS))  # (the sorted frame: slot s is particle o[s])
-        props[:, _GV + d:] = 0.0  # (the velocity beyond the dimension)
+        props = np.empty((n, _FORCE_COLUMNS))  # (the sorted frame: slot s is particle o[s])
+        props[:, _COL_VELOCITY + d:] = 0.0  # (the velocity beyond the dimension)
         ih, cf = gradient_factors(sm.H, self.kernel.id, d)  # 1/H, C_d / H**(d + 2)
         # (the columns the pass reads: the others are left unwritten)
-        columns = [(_GM, masses), (_GQ, Q), (_GH, sm.H), (_GIH, ih), (_GCF, cf),
-                   (_GV, velocities)]
+        columns = [(_COL_MASS, masses), (_COL_PRESSURE_FACTOR, Q), (_COL_H, sm.H),
+                   (_COL_INV_H, ih), (_COL_GRADIENT_NORM, cf), (_COL_VELOCITY, velocities)]
         if not opt & _MASS_WEIGHTS:
-            columns += [(_GX, x), (_GZ, z)]
+            columns += [(_COL_VOLUME_WEIGHT, x), (_COL_CONSTRAINT_WEIGHT, z)]
         if not opt & NO_PSI:
-            columns.append((_GPSI, sm.psi))
+            columns.append((_COL_PSI, sm.psi))
         if opt & TERMS != IDEAL:
             # (alpha = 0 makes the viscous terms exact zeros where dissipation is off)
-            columns += [(_GRHO, rho), (_GC, c),
-                        (_GALPHA, alpha if diss is not None else np.zeros(n))]
+            columns += [(_COL_DENSITY, rho), (_COL_SOUND_SPEED, c),
+                        (_COL_ALPHA, alpha if diss is not None else np.zeros(n))]
         if opt & TERMS == DISSIPATIVE:
-            columns += [(_GP, P), (_GU, u)]
+            columns += [(_COL_PRESSURE, P), (_COL_INTERNAL_ENERGY, u)]
         put_table(props, columns, o)
         del columns, ih, cf  # (peak memory)
         par = np.array([0.0 if diss is None else diss.alpha_u])
-        out_s = np.empty((n, 6))  # (every row is written)
+        out_s = np.empty((n, _FORCE_OUTPUTS))  # (every row is written)
         _force_pass(self.kernel.id, d, opt)(*lists.arrays(), props, par, out_s, n_threads())
         del props  # (peak memory: the rates below are built without the table)
         out = scatter_rows(out_s, o)
         del out_s
-        acc = out[:, :d] / masses[:, None]
-        dy = out[:, 3]
-        du = Q * dy / masses  # SPEC §5: m du/dt = Q dy/dt
-        div_v = -dy / sm.y
-        rates = Rates(acceleration=acc, du_dt=du, dthermal_dt=np.zeros(n), density=rho,
-                      pressure=P, internal_energy=u, entropy=A, sound_speed=c,
+        acceleration = out[:, _OUT_FORCE:_OUT_FORCE + d] / masses[:, None]
+        dy_dt = out[:, _OUT_DY_DT]
+        du_ideal = Q * dy_dt / masses  # SPEC §5: m du/dt = Q dy/dt
+        div_v = -dy_dt / sm.y
+        rates = Rates(acceleration=acceleration, du_dt=du_ideal, dthermal_dt=np.zeros(n),
+                      density=rho, pressure=P, internal_energy=u, entropy=A, sound_speed=c,
                       smoothing_length=sm.H, x=x, z=z, div_v=div_v, smoothing=sm)
         if diss is not None:
             # the acceleration above includes the viscous part
-            rates.viscous_heating = out[:, 4] / masses
-            rates.conduction = out[:, 5] / masses
+            rates.viscous_heating = out[:, _OUT_VISCOUS_HEATING] / masses
+            rates.conduction = out[:, _OUT_CONDUCTION] / masses
             du_diss = rates.viscous_heating + rates.conduction
-            rates.du_dt = du + du_diss
+            rates.du_dt = du_ideal + du_diss
             rates.alpha = alpha
             rates.dalpha_dt = diss.alpha_rate(alpha, div_v, sm.H, c)
             if self.thermal == "entropy":
@@ -362,8 +422,9 @@ class NewtonianFormulation:
         lists = rates.smoothing.frame_lists(domain, positions)
         o = rates.smoothing.order
         n = velocities.shape[0]
-        props = np.zeros((n, 5))
-        put_table(props, [(0, rates.sound_speed), (1, rates.smoothing_length), (2, velocities)], o)
+        props = np.zeros((n, _SIGNAL_COLUMNS))
+        put_table(props, [(_SIG_SOUND_SPEED, rates.sound_speed),
+                          (_SIG_H, rates.smoothing_length), (_SIG_VELOCITY, velocities)], o)
         out_s = np.zeros((n, 1))
         _signal_pass(self.kernel.id, d)(*lists.arrays(), props, np.zeros(1),
                                         out_s.view(np.int64), n_threads())  # (written as bits)
