@@ -18,9 +18,10 @@ from .errors import ConfigError, VarsphError
 from .memory import manage_process_heap
 from .simulation import Simulation
 
-# plotting, validate and bench are imported inside the commands that use them (start-up time:
-# each costs 10-20 ms, which every `varsph` start would pay, `varsph list` and `--version`
-# included). No cycle makes this necessary: none of them imports this module.
+# plotting, validate and bench are imported inside the commands that use them (start-up time,
+# which every `varsph` start would pay, `varsph list` and `--version` included; measurements:
+# docs/engine.md#deferred-imports-of-the-command-line). No cycle makes this necessary: none
+# of them imports this module.
 
 
 def _cmd_list(args: argparse.Namespace) -> int:

@@ -220,8 +220,9 @@ def put_table(table: np.ndarray, columns: list[tuple[int, np.ndarray]],
 @nb.njit(cache=True, parallel=True)
 def _permute_rows(a, order, out, scatter):
     """``out[s] = a[order[s]]`` (gather) or, with ``scatter``, ``out[order[s]] = a[s]``, for
-    ``(N,)`` or ``(N, m)`` arrays (the ``(N,)`` loop apart: 3.5x faster than rows of one
-    column; unsigned indices: no negative-index wrap)."""
+    ``(N,)`` or ``(N, m)`` arrays (the ``(N,)`` loop apart, faster than rows of one column,
+    measurements: docs/engine.md#scalar-permutations; unsigned indices: no negative-index
+    wrap)."""
     for s in nb.prange(order.size):
         i = np.uint64(order[s])
         src = np.uint64(s) if scatter else i

@@ -2,16 +2,15 @@
 
 A step allocates and frees many particle-sized temporaries. glibc serves arrays below its
 (dynamic) mmap threshold, up to 32 MB, from the heap and keeps the freed heap pages resident, so
-without help the process's resident size at the step's peak includes them: about 150 B per
-particle at N = 1e6 (measured with ``varsph bench``). :func:`release_free_memory` hands those
-pages back (``malloc_trim``); the formulations call it where the large per-pass buffers are about
-to be allocated (the neighbour lists and the force table).
+without help the process's resident size at the step's peak includes them (measurements:
+docs/engine.md#heap-trims). :func:`release_free_memory` hands those pages back
+(``malloc_trim``); the Newtonian formulation calls it where the large per-pass buffers are
+about to be allocated (before the H solve's neighbour lists and before the force table).
 
 glibc's thresholds move with what the process frees (an mmap threshold raised to the largest
 mapping freed, up to 32 MB, a trim threshold twice that), so other code's allocations between
 two evaluations can leave them where the heap's top is returned after each evaluation and
-faulted in again by the next: 4200-4800 page faults (17-19 MB, 8-16 ms of system time) per
-equal-work evaluation at 1e5 taking turns with another code in one process, none alone.
+faulted in again by the next (measurements: docs/engine.md#pinned-heap-thresholds).
 :func:`pin_heap_thresholds` therefore pins them at glibc's own maxima, unless the user has set
 them (``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_TOP_PAD_`` or their
 ``GLIBC_TUNABLES``).
@@ -21,8 +20,8 @@ Both act on the whole process, so in the Python API they are opt-in: until
 threshold is touched. The ``varsph`` command and the benchmarks (``varsph bench``,
 :mod:`varsph.bench`, ``benchmarks/pysph_compare.py``) turn them on, as their process is
 varsph's own. A script whose process runs varsph alone can do the same, once before the
-first step: ``varsph.memory.manage_process_heap()`` (the trims matter from :data:`TRIM_ABOVE`
-particles: about 150 B per particle at 1e6). The buffers of :func:`kept_buffer` are
+first step: ``varsph.memory.manage_process_heap()`` (the trims act from :data:`TRIM_ABOVE`
+particles on). The buffers of :func:`kept_buffer` are
 varsph's own memory and need no opt-in.
 """
 
@@ -35,9 +34,10 @@ import sys
 import numpy as np
 
 TRIM_ABOVE = 1 << 18
-"""Release only for systems of at least this many particles: below it the pages kept (about
-40 MB at this size) are small next to the interpreter's ~170 MB, and each call (about 2.5 ms at
-N = 1e5, proportional to N) and the page faults of reusing the pages would cost ~1 % a step."""
+"""Release only for systems of at least this many particles: below it the pages kept are small
+next to the interpreter's own memory, and the calls (their time proportional to N) and the page
+faults of reusing the pages would cost more than they save (measurements:
+docs/engine.md#heap-trims). Also the size from which nothing is kept by :func:`kept_buffer`."""
 
 
 def _c_function(name: str, argtypes: list):

@@ -41,7 +41,8 @@ _YBLOCK = 8
 """Rows of cells (along axis 0) are numbered in blocks of ``_YBLOCK`` consecutive rows along
 axis 1, each block through all of axis 2 (:func:`_cell_id`). A sweep over the cells in this
 order touches the table rows of about ``3 (_YBLOCK + 2)`` rows of cells at a time, instead of
-three whole planes: at N = 1e6 that is ~3 MB instead of ~10 MB, within a core's L2 cache."""
+three whole planes, few enough to stay in a core's L2 cache (measurements:
+docs/engine.md#cell-numbering-in-blocks)."""
 
 
 @nb.njit(cache=True, inline="always")
@@ -574,7 +575,8 @@ _FILL_PORTABLE, _FILL_COMPRESS, _FILL_PACKED = 0, 1, 2
 
 _FILL = _FILL_COMPRESS if COMPRESS_STORE else _FILL_PACKED
 """The list fill: a compress-store where the target has one, else the packed-lanes table
-(faster than the portable loops on every CPU measured: docs/engine.md)."""
+(faster than the portable loops on every CPU measured; measurements:
+docs/engine.md#the-list-fill)."""
 
 _KEEP = (_FILL_COMPRESS if COMPRESS_STORE else _FILL_PACKED if PERMUTE8 else _FILL_PORTABLE)
 """How :func:`_csr_keep` compacts the lists (the same lists each way): blocks of 8 through
@@ -611,7 +613,7 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
     spare = 2 * int(state[:, 3].max()) + _PAD
     need = (_REGION_MARGIN * per * slots).astype(np.int64) + spare
     base = np.concatenate([[0], np.cumsum(need)[:-1]]).astype(np.int64)
-    # (below memory._TRIM_ABOVE particles the buffer of the last build, its pages resident)
+    # (below memory.TRIM_ABOVE particles the buffer of the last build, its pages resident)
     nbr = kept_buffer("lists", int(need.sum()), np.uint32, n)
     state[:, 0] = first
     state[:, 1] = base

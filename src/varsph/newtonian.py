@@ -52,8 +52,9 @@ def ideal_pair(F_a, F_b, x_a, x_b, z_a, z_b, psi_a, psi_b, Q_a, Q_b):
 
 # Columns of the table of the force pass (:func:`force_gather_term`), one row per slot of the
 # sorted frame. Plain module-level ints: numba reads them as compile-time constants, so a
-# named column costs what a literal index does. Where an ``opt`` flag lets the pass read
-# fewer columns, those are left unwritten (:meth:`NewtonianFormulation.evaluate`).
+# named column costs what a literal index does (docs/engine.md#named-table-columns). Where an
+# ``opt`` flag lets the pass read fewer columns, those are left unwritten
+# (:meth:`NewtonianFormulation.evaluate`).
 _COL_MASS = 0
 """``m_a`` (SPEC §4); also ``x`` and ``z`` with ``_MASS_WEIGHTS`` (the mass reference)."""
 _COL_VOLUME_WEIGHT = 1
@@ -115,7 +116,7 @@ _EQUAL_ALPHA = 32
 ``alpha_ab = alpha_a`` and the neighbour's column is not read."""
 
 
-@wide_vectors  # (8 lanes with AVX-512: 1.1x faster than 4 on AMD Zen 4, docs/engine.md)
+@wide_vectors  # (8 lanes with AVX-512; measurements: docs/engine.md#wide-vectors-for-the-force-pass)
 @nb.njit(inline="always")
 def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """The step's pair term, gather form (contract of :func:`varsph.loops.gather_with`).

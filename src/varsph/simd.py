@@ -23,9 +23,8 @@ ones, with a :class:`RuntimeWarning`; :data:`FALLBACK` names those replaced and 
 outcome is recorded beside numba's cache of this module (:func:`probe_record_path`), keyed by
 all that decides it (:func:`probe_key`: numba's and llvmlite's versions, the target CPU and
 features, this file's source ...), and a later process with the same key binds the recorded
-choice without compiling or running a probe (``import varsph`` 1.9 s -> 1.0 s; most of the
-probes' cost was numba's lazy imports, which a first step then pays); the warning of a
-fallback is given again from the record.
+choice without compiling or running a probe (a faster start; measurements:
+docs/engine.md#the-probe-record); the warning of a fallback is given again from the record.
 
 The environment variable ``VARSPH_PORTABLE_SIMD=1`` (:data:`PORTABLE_ENV`; read at import)
 selects the portable ones without a probe, e.g. to test them or to rule out the vector code.
@@ -103,8 +102,8 @@ def _store_kept(context, builder, out_type, out, w, values, mask):
     ``out[w:]`` in order and return their number (i64). Where :data:`COMPRESS_STORE`: the
     lanes packed in a register (``llvm.x86.avx512.mask.compress``, ``vpcompressd`` to a
     register), then a masked store of the first ``popcount(mask)`` lanes, so nothing past
-    them is written; not ``vpcompressd`` to memory, which is microcoded on AMD Zen 4 (the
-    equal-work evaluation took 1.6x as long with it: docs/engine.md). Elsewhere
+    them is written; not ``vpcompressd`` to memory, which is microcoded on AMD Zen 4
+    (measurements: docs/engine.md#compress-to-a-register). Elsewhere
     ``llvm.masked.compressstore``, which LLVM expands into scalar code."""
     i1 = ir.IntType(1)
     i8 = ir.IntType(8)
@@ -428,7 +427,8 @@ def wide_vectors(term):
     """Mark the gather term ``term`` (a compiled function) to be compiled with
     :data:`WIDE_GATHER_TUNING` instead of :data:`GATHER_TUNING`: for a term with much
     arithmetic per neighbour, where 8 lanes of AVX-512 beat the 4 of 256-bit vectors (the
-    force pass on AMD Zen 4: docs/engine.md). Returns ``term``."""
+    force pass; measurements: docs/engine.md#wide-vectors-for-the-force-pass). Returns
+    ``term``."""
     term._wide_vectors = True
     return term
 
@@ -445,9 +445,9 @@ def _vector_tune_gathers(typingctx, term):
     with :data:`GATHER_TUNING` (or, for a term marked with :func:`wide_vectors`,
     :data:`WIDE_GATHER_TUNING`) added to the target's features (the LLVM function attribute
     ``target-features``; nothing on other architectures). On AMD Zen 4 (AVX-512) LLVM's cost
-    model otherwise loads the neighbours' columns with 512-bit gathers, and the force and
-    density passes took 1.3x as long (docs/engine.md); on the other CPUs measured it already
-    loads them one by one. Returns nothing and generates no code."""
+    model otherwise loads the neighbours' columns with 512-bit gathers, which are slower than
+    loading them one by one, as LLVM does by itself on the other CPUs measured (measurements:
+    docs/engine.md#gather-tuning). Returns nothing and generates no code."""
     sig = types.none(term)
     tuning = _tuning_of(term)
 

@@ -1,8 +1,8 @@
 """Thread count used by compiled loops (numba's thread pool).
 
 Small systems run on one thread: there the cost of waking the pool for every loop exceeds the
-work, and on a loaded machine a parallel loop waits for descheduled workers (measured: the
-900-particle Sod tube took 161 s with 2 threads next to other jobs, 3.1 s with 1).
+work, and on a loaded machine a parallel loop waits for descheduled workers (measurements:
+docs/engine.md#one-thread-for-small-systems).
 """
 
 from __future__ import annotations
