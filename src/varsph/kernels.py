@@ -1,14 +1,21 @@
 """SPH kernels (SPEC §2): M4, M6 and Wendland C2/C4/C6 in 1, 2 and 3 dimensions.
 
 ``H`` is the support radius: ``W(r, H) = C_d / H**d * w(q)`` with ``q = r / H`` and ``w = 0`` for
-``q >= 1``. Compiled code dispatches on an integer kernel id (``KERNEL_IDS``) so that one compiled
-loop serves every kernel and dimension.
+``q >= 1``. Compiled code selects the kernel by an integer id (``KERNEL_IDS``) and the
+dimension, on which the kernel functions branch: a loop that takes them as arguments serves
+every kernel and dimension (:class:`Kernel`'s vectorised evaluation), and a pass compiled with
+them as constants (the gather passes: the kernel always, the dimension in most) keeps only
+its own kernel's code.
 
-Provided, for compiled and for vectorised use:
+Provided, for compiled and for vectorised use (:func:`kernel_all`, :class:`Kernel`):
 
 * ``W(r, H)``;
 * ``F(r, H) = C_d / H**(d+2) * w'(q) / q`` so that ``grad_a W(r_ab, H) = F * r_ab`` (finite at 0);
-* ``dW/dH = -C_d / H**(d+1) * (d * w(q) + q * w'(q))``.
+* ``dW/dH = -C_d / H**(d+1) * (d * w(q) + q * w'(q))``;
+
+and the pieces the gather passes evaluate per pair, without branches on ``q``: ``(w, w'/q)``
+(:func:`w_dwq`, or :func:`w_dwq_iq` with ``1/q`` given), ``(w, q w')`` (:func:`w_qdw`), with
+the per-particle factors ``1/H`` and ``C_d / H**(d+2)`` from :func:`gradient_factors`.
 
 Polynomials are written in factored form (or expanded only where it removes a cancellation
 near ``q = 0``), as SPEC §2 asks.

@@ -1,12 +1,21 @@
-"""Cell lists, the neighbour pair list and the per-particle neighbour lists.
+"""Cell order, the per-particle neighbour lists, and the pair list taken from them.
 
-``find_pairs`` returns every pair ``(i, j)`` with ``i < j`` and ``r_ij < max(R_i, R_j)`` exactly
-once, for a per-particle radius ``R`` (the support radius ``H`` or a search radius above it).
-Time and memory are O(N) for a bounded neighbour number: particles are binned into cells no
-smaller than ``max(R) / 2``, and each particle looks only at the cells within reach.
-:class:`NeighbourLists` turns the pairs into per-particle lists (each pair in both), which the
-gather passes of a step loop over (:func:`varsph.loops.gather_with`).
-This module knows nothing about physics.
+For a per-particle radius ``R`` (the support radius ``H`` or a search radius above it), the
+neighbours of particle ``s`` are the ``t != s`` with ``|r_s - r_t| < max(R_s, R_t)`` (minimum
+image on periodic axes). :func:`neighbour_lists` writes them as compressed lists ``(off,
+nbr)``, each pair in both lists, without making a pair list: the particles are binned into
+cells at least ``max(R)`` wide, numbered with axis 0 fastest and the rows in blocks along
+axis 1 (:func:`cell_order`; by the first coordinate inside a cell), and each particle tests
+the slots of each row of cells adjacent to its own (one slot range) that lie within ``max(R)``
+along axis 0. Positions already in that cell order (the sorted frame of a step) are written
+in one pass, each thread appending to its own region of one buffer, the candidates tested in
+blocks of 8 by the vector code of :mod:`varsph.simd`; other orders take a counting pass and a
+write pass, and a periodic box with fewer than 3 cells along an axis an explicit cell stencil
+(each pair once, then the lists). Time and memory are O(N) for a bounded neighbour number.
+:class:`NeighbourLists` holds the lists of a sorted frame with what the gather passes need
+(:func:`varsph.loops.gather_with`), :func:`compact_csr` cuts lists to a smaller radius in
+place, and :func:`find_pairs` gives each pair once (``i < j``), from the lists. This module
+knows nothing about physics.
 """
 
 from __future__ import annotations
@@ -702,7 +711,8 @@ def _checked(domain: Domain, positions: np.ndarray, radius: np.ndarray):
     if d != domain.dimension:
         raise StateError(f"positions have {d} columns, the domain has dimension {domain.dimension}")
     if n >= 2**31 - 1:
-        raise StateError(f"{n} particles: the pair list holds 32-bit indices (at most 2**31 - 2)")
+        raise StateError(f"{n} particles: the neighbour lists and pairs hold 32-bit indices "
+                         "(at most 2**31 - 2)")
     if R.shape != (n,):
         raise StateError(f"radius has shape {R.shape}, expected ({n},)")
     per = domain.periodic

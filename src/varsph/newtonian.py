@@ -8,8 +8,11 @@ With weights ``x`` (volume) and ``z`` (smoothing-length constraint), ``y_a = sum
 
 ``m_a du_a/dt = Q_a sum_b (x_b - z_b psi_a) v_ab . Y_ab(H_a) = Q_a dy_a/dt``,
 
-with ``Y_ab(H) = F(r_ab, H) r_ab``. Each pair is computed once and applied to both particles, so
-momentum and angular momentum are conserved to rounding; the energy rate sums to zero (SPEC §9 T5).
+with ``Y_ab(H) = F(r_ab, H) r_ab``. The force pass is a gather (:func:`force_gather_term`): each
+particle sums its own side of every pair, so a pair is evaluated from both sides, with
+expressions symmetric under ``a <-> b`` up to the sign of ``r_ab``; the two forces are then
+opposite to rounding, and momentum and angular momentum are conserved to rounding; the energy
+rate sums to zero to rounding (SPEC §9 T5).
 """
 
 from __future__ import annotations

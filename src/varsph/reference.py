@@ -14,6 +14,10 @@ name          x_a                                 z_a    thermal variable variat
 ============  ==================================  =====  ===============  ==============
 
 For ``energy`` the weights are frozen at their current values during each evaluation (SPEC §5).
+
+Special relativity (SPEC §6.1, §6.6): :class:`SRReference` (:func:`get_sr_reference`), the
+choices ``base``, ``entropy_weighted`` and ``energy`` of ``x_a`` in ``N_a = (nu_a / x_a) y_a``,
+with ``z = nu`` for all three.
 """
 
 from __future__ import annotations

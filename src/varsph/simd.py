@@ -4,7 +4,8 @@ by a compress (``vpcompressd`` with AVX-512) and written with one masked store
 (:func:`neighbours8`), or, on any CPU, as the block's first slot plus a row of a table of
 packed lanes, with one 8-lane store (:func:`neighbours8_packed`,
 :func:`neighbours8_unshifted`); the list compaction's blocks of 8 (:func:`compress8`,
-:func:`compress8_packed`); and the gather passes' tuning (:func:`tune_gathers`).
+:func:`compress8_packed`); and the gather passes' tuning (:func:`tune_gathers`, with
+:func:`wide_vectors` marking a term for vectors as wide as the target's).
 
 :data:`COMPRESS_STORE` says whether the compiled code's target has the compress instruction
 (AVX-512 F and VL); without it LLVM expands a compress-store into scalar code, slower than the
