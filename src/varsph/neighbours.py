@@ -202,24 +202,24 @@ def _stencil(ncell, periodic, length, d):
                 na[k] = 1
                 continue
             for off in (-1, 0, 1):
-                t = c3[k] + off
-                s = 0.0
+                ck = c3[k] + off  # (the adjacent cell along axis k, and its image shift)
+                shift_k = 0.0
                 if periodic[k]:
-                    if t < 0:
-                        t += ncell[k]
-                        s = -length[k]
-                    elif t >= ncell[k]:
-                        t -= ncell[k]
-                        s = length[k]
-                elif t < 0 or t >= ncell[k]:
+                    if ck < 0:
+                        ck += ncell[k]
+                        shift_k = -length[k]
+                    elif ck >= ncell[k]:
+                        ck -= ncell[k]
+                        shift_k = length[k]
+                elif ck < 0 or ck >= ncell[k]:
                     continue
                 dup = False
                 for q in range(m):
-                    if ax[k, q] == t:
+                    if ax[k, q] == ck:
                         dup = True
                 if not dup:
-                    ax[k, m] = t
-                    sh[k, m] = 0.0 if mi[k] else s
+                    ax[k, m] = ck
+                    sh[k, m] = 0.0 if mi[k] else shift_k
                     m += 1
             na[k] = m
         w = 0
@@ -295,18 +295,18 @@ def _cell_pairs(sp, sR2, start, nbr, shift, mi, length, order, off, pi, pj, fill
 
 
 @nb.njit(cache=True, inline="always")
-def _axis_image(t, n, periodic, L):
-    """Cell index ``t`` folded into ``[0, n)`` on a periodic axis with its image shift; ``-1``
+def _axis_image(ck, n, periodic, L):
+    """Cell index ``ck`` folded into ``[0, n)`` on a periodic axis with its image shift; ``-1``
     when it lies outside a non-periodic axis."""
-    if t < 0:
+    if ck < 0:
         if periodic:
-            return t + n, -L
+            return ck + n, -L
         return -1, 0.0
-    if t >= n:
+    if ck >= n:
         if periodic:
-            return t - n, L
+            return ck - n, L
         return -1, 0.0
-    return t, 0.0
+    return ck, 0.0
 
 
 @nb.njit(cache=True, inline="always")
