@@ -150,27 +150,41 @@ class SRLeapfrog:
     Parameters
     ----------
     tol:
-        Each fixed point stops when the largest change of an iterate is below ``tol`` times the
-        largest ``|S|`` (kick) or the largest of ``|r|`` and ``H`` (drift).
+        Each fixed point stops when the estimated error of its last iterate (from the last two
+        changes, :meth:`_fixed_point`) or its last change is below ``tol`` times the largest
+        ``|S|`` (kick) or the largest of ``|r|`` and ``H`` (drift).
     max_iter:
         Iteration limit per fixed point; a fixed point that has not reached ``1e-10`` by then
         raises :class:`~varsph.errors.ConvergenceError` (``dt`` too large).
+    warm:
+        Start each iterate's primitive recovery from the last iterate's ``U`` and run each
+        drift iterate's H solve on the last one's neighbour lists (where they hold every
+        root; see :func:`~varsph.smoothing.solve_smoothing_length`). The same step to rounding;
+        ``False`` evaluates every iterate from scratch (for comparisons).
     """
 
     name = "sr_leapfrog"
 
-    def __init__(self, tol: float = 1e-14, max_iter: int = 60) -> None:
+    def __init__(self, tol: float = 1e-14, max_iter: int = 60, warm: bool = True) -> None:
         if not 0.0 < tol < 1e-6:
             raise ConfigError(f"tol must be in (0, 1e-6), got {tol!r}")
         self.tol = float(tol)
         self.max_iter = int(max_iter)
+        self.warm = bool(warm)
         self.iterations: tuple[int, int] = (0, 0)
         """Iterations of the last step's kick and drift fixed points."""
-        self._cache = None  # (positions, nu, smoothing, dS_dt, K) after the last step
+        self._cache: dict | None = None  # the end of the last step (see step)
 
     def _fixed_point(self, update, start, scale0, what):
-        """Iterate ``X <- update(X)`` from ``start`` until the largest change is below
-        ``tol * scale`` with ``scale = max(scale0, max |X|)``."""
+        """Iterate ``X <- update(X)`` from ``start`` until the error of the last iterate is
+        below ``tol * scale`` with ``scale = max(scale0, max |X|)``.
+
+        The iteration contracts linearly (factor ``rho ~ dt`` times the rates' sensitivity, about
+        ``4e-3`` at the CFL step): with ``rho`` estimated from the last two changes, the error of
+        ``X_{k+1} = update(X_k)`` is at most ``rho / (1 - rho) |X_{k+1} - X_k|``, so the iteration
+        stops once that is below the tolerance (one update earlier than waiting for a change
+        below it), or once the change itself is.
+        """
         X = start
         prev = np.inf
         scale = scale0
@@ -180,6 +194,9 @@ class SRLeapfrog:
             X = Xn
             scale = max(scale0, float(np.max(np.abs(X))) if X.size else 0.0, 1e-300)
             if change <= self.tol * scale:
+                return X, it
+            rho = change / prev  # (0 on the first update: no estimate yet)
+            if 0.0 < rho < 0.5 and change * rho / (1.0 - rho) <= self.tol * scale:
                 return X, it
             if change >= prev and change <= 1e-10 * scale:  # stagnated at rounding level
                 return X, it
@@ -201,48 +218,64 @@ class SRLeapfrog:
                               "dissipation use SRHeun (see sr_integrator)")
         r0, S0, nu, K = state.positions, state.S, state.nu, state.thermal
         c = self._cache
-        reuse = (c is not None and form.reference.name != "energy" and c[0].shape == r0.shape
-                 and np.array_equal(c[0], r0) and np.array_equal(c[1], nu)
-                 and (K is None or np.array_equal(c[4], K)))
+        reuse = (c is not None and form.reference.name != "energy" and c["r"].shape == r0.shape
+                 and np.array_equal(c["r"], r0) and np.array_equal(c["nu"], nu)
+                 and (K is None or np.array_equal(c["K"], K)))
         if reuse:
-            sm0, Sdot = c[2], c[3]
+            sm0, Sdot, U = c["smoothing"], c["dS_dt"], c["U"]
             x = form.prepare(domain, r0, S0, nu, K, sm0.H, smoothing=sm0)[0]
         else:
             x, _, sm0 = form.prepare(domain, r0, S0, nu, K, state.H)
-            Sdot = form.evaluate(domain, r0, S0, nu, K, sm0.H, x=x, smoothing=sm0).dS_dt
+            start = form.evaluate(domain, r0, S0, nu, K, sm0.H, x=x, smoothing=sm0)
+            Sdot, U = start.dS_dt, start.primitives.U
+        last = [U if self.warm else None]  # (each recovery starts from the last iterate's U)
         h = 0.5 * dt
         # kick: S' = S^n + dt/2 Sdot(r^n, S')
         S_scale = float(np.max(np.abs(S0)))
 
         def kick(S1):
-            return S0 + h * form.evaluate(domain, r0, S1, nu, K, sm0.H, x=x, smoothing=sm0).dS_dt
+            r = form.evaluate(domain, r0, S1, nu, K, sm0.H, x=x, smoothing=sm0, guess=last[0])
+            last[0] = r.primitives.U if self.warm else None
+            return S0 + h * r.dS_dt
 
         S1, it_k = self._fixed_point(kick, S0 + h * Sdot, S_scale, "kick")
         # drift: r^{n+1} = r^n + dt/2 [v(r^n, S') + v(r^{n+1}, S')]
-        v0 = form.velocity(domain, r0, S1, nu, K, sm0.H, x=x, smoothing=sm0)[0]
+        v0, _, prim = form.velocity(domain, r0, S1, nu, K, sm0.H, x=x, smoothing=sm0,
+                                    guess=last[0])
+        last[0] = prim.U if self.warm else None
         H1 = [sm0.H]
+        near = [None]  # (the last drift iterate's smoothing: its lists serve the next H solve)
         r_scale = max(float(np.max(np.abs(r0))), float(np.max(sm0.H)))
 
         def drift(r1):
             rw = r1.copy()
             domain.wrap(rw)
-            v1, sm1, _ = form.velocity(domain, rw, S1, nu, K, H1[0], x=x)
+            v1, sm1, prim = form.velocity(domain, rw, S1, nu, K, H1[0], x=x, guess=last[0],
+                                          near=near[0])
             H1[0] = sm1.H
+            if self.warm:
+                last[0], near[0] = prim.U, sm1
             return r0 + h * (v0 + v1)
 
         r1, it_d = self._fixed_point(drift, r0 + dt * v0, r_scale, "drift")
         domain.wrap(r1)
         # closing kick: S^{n+1} = S' + dt/2 Sdot(r^{n+1}, S')
-        rates = form.evaluate(domain, r1, S1, nu, K, H1[0], x=x)
+        rates = form.evaluate(domain, r1, S1, nu, K, H1[0], x=x, guess=last[0], near=near[0])
         state.positions = r1
         state.S = S1 + h * rates.dS_dt
         state.H = rates.smoothing_length
         state.time += dt
         state.step += 1
         self.iterations = (it_k, it_d)
-        self._cache = (r1.copy(), nu.copy(), rates.smoothing, rates.dS_dt,
-                       None if K is None else np.array(K))
+        self._cache = {"r": r1.copy(), "nu": nu.copy(), "K": None if K is None else np.array(K),
+                       "smoothing": rates.smoothing, "dS_dt": rates.dS_dt,
+                       "U": rates.primitives.U}
         return rates
+
+    def reset(self) -> None:
+        """Forget the rates carried from the last step: the next step starts from the state
+        alone, as a run restarted from it does."""
+        self._cache = None
 
 
 class SRHeun:
@@ -273,6 +306,10 @@ class SRHeun:
 
     def __init__(self) -> None:
         self._cache = None  # (state arrays, rates) at the end of the last step
+
+    def reset(self) -> None:
+        """Forget the rates carried from the last step (see :meth:`SRLeapfrog.reset`)."""
+        self._cache = None
 
     @staticmethod
     def _key(state: SRState) -> tuple:

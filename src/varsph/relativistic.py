@@ -154,8 +154,9 @@ def _g_entropy(U, N, s, K, kind, par):
 
 
 @nb.njit(cache=True)
-def _solve_U(N, s, K, kind, par, tol, max_iter):
-    """Newton with bisection fallback for ``U`` on the bracket of SPEC §6.4.
+def _solve_U(N, s, K, kind, par, tol, max_iter, U0):
+    """Newton with bisection fallback for ``U`` on the bracket of SPEC §6.4, from ``U0`` where
+    it lies inside the bracket (a nearby state's ``U``), else from the bracket's lower end.
 
     Returns ``(U, status, iterations)``. ``s = |S| > 0``.
     """
@@ -178,7 +179,7 @@ def _solve_U(N, s, K, kind, par, tol, max_iter):
             g_hi, _ = _g_entropy(hi, N, s, K, kind, par)
         if not g_hi > 0.0:
             return hi, NO_BRACKET, 0
-    U = lo
+    U = U0 if lo < U0 < hi else lo
     for it in range(1, max_iter + 1):
         g, gp = _g_entropy(U, N, s, K, kind, par)
         if g == 0.0:
@@ -199,36 +200,39 @@ def _solve_U(N, s, K, kind, par, tol, max_iter):
     return U, NOT_CONVERGED, max_iter
 
 
-@nb.njit(cache=True, parallel=True)
-def _recover_entropy_kernel(N, S, K, kind, par, tol, max_iter, nt):
-    """Entropy-form recovery for all particles: ``(v, gamma, U, n, status, iterations)``."""
-    m, d = S.shape
-    v = np.zeros((m, d))
-    lor = np.ones(m)
-    Uo = np.zeros(m)
-    n = np.empty(m)
-    status = np.zeros(m, dtype=np.int8)
-    iters = np.zeros(m, dtype=np.int32)
-    chunk = (m + nt - 1) // nt
-    for t in nb.prange(nt):
-        for i in range(t * chunk, min(m, (t + 1) * chunk)):
-            Ni = N[i]
-            s = _norm_row(S, i)
-            Ki = K[i]
-            n[i] = np.nan
-            if not (np.isfinite(Ni) and np.isfinite(s) and np.isfinite(Ki)):
-                status[i] = NON_FINITE
-                continue
-            if Ni <= 0.0:
-                status[i] = NON_POSITIVE_DENSITY
-                continue
-            if Ki < 0.0:
-                status[i] = BAD_ENTROPY
-                continue
-            if s == 0.0:
-                n[i] = Ni
-                continue
-            U, st, it = _solve_U(Ni, s, Ki, kind, par, tol, max_iter)
+@nb.njit(cache=True)
+def _recover_entropy_rows(i0, i1, N, S, K, kind, par, tol, max_iter, U0, v, lor, Uo, n, q,
+                          status, iters):
+    """Entropy-form recovery of the particles ``i0 <= i < i1`` (serial): fills every entry of
+    their rows of ``v, gamma, U, n, q, status, iterations`` with ``q = w - 1 = Gamma u``
+    (Gamma-law gas) or ``q = w = T`` (conformal gas) at the recovered ``n``. ``U0`` (``(N,)``
+    or empty) starts each particle's Newton iterations."""
+    d = S.shape[1]
+    warm = U0.size == N.size
+    for i in range(i0, i1):
+        Ni = N[i]
+        s = _norm_row(S, i)
+        Ki = K[i]
+        for k in range(d):
+            v[i, k] = 0.0
+        lor[i] = 1.0
+        Uo[i] = 0.0
+        n[i] = np.nan
+        q[i] = np.nan
+        status[i] = OK
+        iters[i] = 0
+        if not (np.isfinite(Ni) and np.isfinite(s) and np.isfinite(Ki)):
+            status[i] = NON_FINITE
+            continue
+        if Ni <= 0.0:
+            status[i] = NON_POSITIVE_DENSITY
+            continue
+        if Ki < 0.0:
+            status[i] = BAD_ENTROPY
+            continue
+        ni = Ni
+        if s != 0.0:
+            U, st, it = _solve_U(Ni, s, Ki, kind, par, tol, max_iter, U0[i] if warm else 0.0)
             status[i] = st
             iters[i] = it
             gam = np.sqrt(1.0 + U * U)
@@ -237,8 +241,23 @@ def _recover_entropy_kernel(N, S, K, kind, par, tol, max_iter, nt):
                 v[i, k] = S[i, k] / s * speed
             lor[i] = gam
             Uo[i] = U
-            n[i] = Ni / gam
-    return v, lor, Uo, n, status, iters
+            ni = Ni / gam
+        n[i] = ni
+        if kind == _KIND_GAMMA:
+            q[i] = sr_ideal_enthalpy(ni, Ki, par)[1]
+        else:
+            q[i] = conformal_temperature(ni, par)
+
+
+@nb.njit(cache=True, parallel=True)
+def _recover_entropy_kernel(N, S, K, kind, par, tol, max_iter, U0, nt, v, lor, Uo, n, q, status,
+                            iters):
+    """:func:`_recover_entropy_rows` for all particles on ``nt`` threads."""
+    m = N.size
+    chunk = (m + nt - 1) // nt
+    for t in nb.prange(nt):
+        _recover_entropy_rows(t * chunk, min(m, (t + 1) * chunk), N, S, K, kind, par, tol,
+                              max_iter, U0, v, lor, Uo, n, q, status, iters)
 
 
 @nb.njit(cache=True, inline="always")
@@ -446,7 +465,7 @@ def _recover_dual_gamma_kernel(N, S, et, K, G, eta, tol, max_iter, nt):
                 n[i] = Ni
                 P[i] = Ki * Ni**G
                 continue
-            U, st, it = _solve_U(Ni, s, Ki, _KIND_GAMMA, G, tol, max_iter)
+            U, st, it = _solve_U(Ni, s, Ki, _KIND_GAMMA, G, tol, max_iter, 0.0)
             status[i] = st
             iters[i] = it
             gam = np.sqrt(1.0 + U * U)
@@ -509,7 +528,8 @@ def _check_eos(eos: object) -> None:
 
 
 def recover_entropy(N: np.ndarray, S: np.ndarray, eos: SREos, K: np.ndarray | None = None, *,
-                    tol: float = 1e-12, max_iter: int = 100) -> SRPrimitives:
+                    tol: float = 1e-12, max_iter: int = 100,
+                    guess: np.ndarray | None = None) -> SRPrimitives:
     """Entropy-form conserved -> primitive recovery (SPEC §6.4, ideal flow).
 
     Solves ``g(U) = U w(N / sqrt(1 + U**2)) - |S| = 0`` for ``U = gamma |v|`` by Newton's method
@@ -532,6 +552,10 @@ def recover_entropy(N: np.ndarray, S: np.ndarray, eos: SREos, K: np.ndarray | No
         ``tol**2``; the result is exact to rounding).
     max_iter:
         Iteration limit; exceeding it raises :class:`ConvergenceError`.
+    guess:
+        ``(N,)`` starting values of ``U`` (e.g. :attr:`SRPrimitives.U` of a nearby state: an
+        integrator's previous iterate); each is used where it lies inside the bracket. The
+        result is the same root to rounding (the iterations stop at ``tol``).
 
     Raises
     ------
@@ -553,16 +577,25 @@ def recover_entropy(N: np.ndarray, S: np.ndarray, eos: SREos, K: np.ndarray | No
             raise ConfigError("recover_entropy with ConformalGas takes no K (n is the entropy density)")
         Kp = np.zeros(m)
         kind, par = _KIND_CONFORMAL, eos.kappa
-    v, lor, U, n, status, iters = _recover_entropy_kernel(N, S, Kp, kind, par, float(tol),
-                                                          int(max_iter), _threads(m))
+    U0 = np.empty(0) if guess is None else _per_particle("guess", guess, m)
+    # (outputs allocated here and filled row by row: on one thread the serial rows function
+    # itself, which is faster there than the parallel kernel, measured: docs/engine.md)
+    out = (np.empty(S.shape), np.empty(m), np.empty(m), np.empty(m), np.empty(m),
+           np.empty(m, dtype=np.int8), np.empty(m, dtype=np.int32))
+    nt = _threads(m)
+    args = (N, S, Kp, kind, par, float(tol), int(max_iter), U0)
+    if nt == 1:
+        _recover_entropy_rows(0, m, *args, *out)
+    else:
+        _recover_entropy_kernel(*args, nt, *out)
+    v, lor, U, n, q, status, iters = out
     _raise_first(status, N, S, {"K": Kp} if kind == _KIND_GAMMA else {}, "entropy-form")
     it = int(iters.max()) if m else 0
-    if kind == _KIND_GAMMA:
-        u = eos.internal_energy_from_entropy(n, Kp)
-        P = eos.pressure_from_entropy(n, Kp)
-        return SRPrimitives(v=v, gamma=lor, U=U, n=n, P=P, w=eos.enthalpy(u), u=u, iterations=it)
-    T = eos.temperature(n)
-    return SRPrimitives(v=v, gamma=lor, U=U, n=n, P=eos.pressure(T), w=T, T=T, s=n.copy(),
+    if kind == _KIND_GAMMA:  # q = w - 1 = Gamma u, u = K n**(Gamma - 1) / (Gamma - 1)
+        u = q / eos.gamma
+        return SRPrimitives(v=v, gamma=lor, U=U, n=n, P=eos.pressure(n, u), w=1.0 + q, u=u,
+                            iterations=it)
+    return SRPrimitives(v=v, gamma=lor, U=U, n=n, P=eos.pressure(q), w=q, T=q, s=n.copy(),
                         iterations=it)
 
 
@@ -855,7 +888,7 @@ def _sr_force_pass(kid: int, opt: int):
     """The compiled :func:`sr_force_gather_term` pass for kernel ``kid`` with the terms ``opt``
     (compile-time constants: each combination compiles once). The dimension ``d`` is an
     argument: the term reads it only in the kernel (the M4 kernel not at all), and each
-    variant compiled is 15-30 s of a cold start (the test suite's, a user's first run)."""
+    variant compiled costs a cold start time (docs/engine.md#compiled-variants-of-the-sr-passes)."""
     @nb.njit(cache=True, parallel=True, fastmath=FAST)
     def run(off, nbr, pos, length, inv_length, wrap, props, par, out, d, nt):
         gather_with(sr_force_gather_term, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), off, nbr, pos,
@@ -1111,15 +1144,17 @@ class RelativisticFormulation:
 
     # ---------------------------------------------------------------- building blocks
     def smooth(self, domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.ndarray,
-               H: np.ndarray) -> Smoothing:
-        """Solve (or, with ``fixed_h``, keep) the smoothing lengths and return the grad-h sums."""
+               H: np.ndarray, near: Smoothing | None = None) -> Smoothing:
+        """Solve (or, with ``fixed_h``, keep) the smoothing lengths and return the grad-h sums
+        (on the lists of ``near``, the smoothing of nearby positions, where they serve)."""
         if self.fixed_h:
             return fixed_smoothing(domain, positions, x, z, H, self.kernel.id)
         return solve_smoothing_length(domain, positions, x, z, H, self.kernel.id, self.eta,
-                                      tol=self.h_tolerance)
+                                      tol=self.h_tolerance, near=near)
 
     def primitives(self, N: np.ndarray, S: np.ndarray, K: np.ndarray | None,
-                   entropy: np.ndarray | None = None) -> SRPrimitives:
+                   entropy: np.ndarray | None = None,
+                   guess: np.ndarray | None = None) -> SRPrimitives:
         """Recovery (SPEC §6.4) of ``v, gamma, n, P, w`` from ``(N, S, thermal)``.
 
         Entropy form: :func:`recover_entropy` with ``K``. Energy form (dissipation on):
@@ -1127,9 +1162,11 @@ class RelativisticFormulation:
         for the conformal gas ``w`` is then the enthalpy per base ``(eps + P) / n = 4 P / n``
         (``= T`` only while ``nu`` is still the entropy, ``s = n``). With :attr:`dual_energy`:
         :func:`recover_dual` with ``e_tilde`` and the entropy constants ``entropy``.
+        ``guess`` (``(N,)``; entropy form only, ignored otherwise) starts the entropy-form
+        recovery from a nearby state's ``U``.
         """
         if self.thermal == "entropy":
-            return recover_entropy(N, S, self.eos, K)
+            return recover_entropy(N, S, self.eos, K, guess=guess)
         if self.dual_energy > 0.0:  # SPEC §6.4 dual-energy switch, K carried as ``entropy``
             return recover_dual(N, S, self.eos, e_tilde=K, K=entropy, eta=self.dual_energy)
         if isinstance(self.eos, SRIdealGas):
@@ -1196,8 +1233,9 @@ class RelativisticFormulation:
         with threads_for(nu.shape[0]):
             return self._smoothing_for(domain, pos, S, nu, K, H, x, smoothing)
 
-    def _smoothing_for(self, domain, pos, S, nu, K, H, x, smoothing):
-        """Weights and smoothing for an evaluation; ``x`` and ``smoothing`` may be given."""
+    def _smoothing_for(self, domain, pos, S, nu, K, H, x, smoothing, near=None):
+        """Weights and smoothing for an evaluation; ``x`` and ``smoothing`` may be given, and
+        ``near`` (nearby positions' smoothing) lends its lists to the H solve."""
         z = nu
         if x is None:
             x, z, sm0 = self.weights(domain, pos, S, nu, K, H)
@@ -1208,13 +1246,14 @@ class RelativisticFormulation:
             return x, z, smoothing
         if sm0 is not None:  # same H (it depends on z only); recompute y, psi with the new x
             return x, z, resum(sm0, x, z, self.kernel.id, self.dimension, fixed=self.fixed_h)
-        return x, z, self.smooth(domain, pos, x, z, H)
+        return x, z, self.smooth(domain, pos, x, z, H, near)
 
     # ---------------------------------------------------------------- evaluation
     def evaluate(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                  thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None,
                  smoothing: Smoothing | None = None, alpha: np.ndarray | None = None,
-                 entropy: np.ndarray | None = None) -> SRRates:
+                 entropy: np.ndarray | None = None, guess: np.ndarray | None = None,
+                 near: Smoothing | None = None) -> SRRates:
         """Rates of change and primitives for an SR state (SPEC §6.3, with dissipation §7).
 
         Parameters
@@ -1240,6 +1279,14 @@ class RelativisticFormulation:
         entropy:
             ``(N,)`` entropy constants ``K >= 0`` carried beside ``e_tilde``; required with
             :attr:`dual_energy`, not allowed otherwise.
+        guess:
+            ``(N,)`` ``U = gamma |v|`` of a nearby state (an integrator's previous iterate),
+            where the entropy-form recovery starts (:func:`recover_entropy`); the rates are the
+            same to rounding.
+        near:
+            The smoothing of nearby positions (an integrator's previous iterate): the H solve
+            reuses its neighbour lists where they hold every root
+            (:func:`~varsph.smoothing.solve_smoothing_length`); the same rates to rounding.
 
         With dissipation, ``dS_dt`` and ``de_dt`` include the viscous and conductive parts, and
         ``dthermal_dt`` (``= de_dt``), ``alpha``, ``dalpha_dt``, ``viscous_heating`` and
@@ -1257,7 +1304,7 @@ class RelativisticFormulation:
         entropy = self._check_entropy(entropy, n_p)
         with threads_for(n_p):
             pos, nu, x, z, sm, N, prim = self._densities(domain, positions, S, nu, thermal, H, x,
-                                                         smoothing, entropy)
+                                                         smoothing, entropy, guess, near)
             if diss is None:
                 e, et = self.energy_per_base(prim, N)
             else:  # the state's own energy (SPEC §6.4: evolve e_tilde so the rest mass stays out)
@@ -1336,25 +1383,27 @@ class RelativisticFormulation:
 
     def _densities(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                    thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None,
-                   smoothing: Smoothing | None, entropy: np.ndarray | None = None):
+                   smoothing: Smoothing | None, entropy: np.ndarray | None = None,
+                   guess: np.ndarray | None = None, near: Smoothing | None = None):
         """Checked inputs, weights, smoothing, ``N`` and primitives: ``(pos, nu, x, z, sm, N, prim)``."""
         pos, S, nu, K = self._check_inputs(positions, S, nu, thermal)
-        x, z, sm = self._smoothing_for(domain, pos, S, nu, K, H, x, smoothing)
+        x, z, sm = self._smoothing_for(domain, pos, S, nu, K, H, x, smoothing, near)
         self.density_evaluations += 1
         N = nu * sm.y / x  # SPEC §6.1
         _check_density(N)
-        return pos, nu, x, z, sm, N, self.primitives(N, S, K, entropy)
+        return pos, nu, x, z, sm, N, self.primitives(N, S, K, entropy, guess)
 
     def velocity(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                  thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None,
-                 smoothing: Smoothing | None = None) -> tuple[np.ndarray, Smoothing, SRPrimitives]:
+                 smoothing: Smoothing | None = None, guess: np.ndarray | None = None,
+                 near: Smoothing | None = None) -> tuple[np.ndarray, Smoothing, SRPrimitives]:
         """``v = dH/dp`` (SPEC §6.2): the smoothing pass and the recovery, without the pair loop.
 
         Arguments as for :meth:`evaluate`. Returns ``(v, smoothing, primitives)``.
         """
         with threads_for(np.shape(nu)[0]):
             _, _, _, _, sm, _, prim = self._densities(domain, positions, S, nu, thermal, H, x,
-                                                      smoothing)
+                                                      smoothing, None, guess, near)
         return prim.v, sm, prim
 
     def hamiltonian(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,

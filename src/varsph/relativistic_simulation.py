@@ -192,8 +192,7 @@ class RelativisticSimulation(Simulation, regime="relativistic"):
         """Forget cached rates (call after changing ``state`` arrays by hand)."""
         self._rates = None
         self._step_rates = None
-        if hasattr(self.integrator, "_cache"):
-            self.integrator._cache = None
+        self.integrator.reset()
 
     def _sync(self) -> np.ndarray:
         """A restart point: forget everything carried between steps and evaluate the state.
@@ -277,7 +276,6 @@ class RelativisticSimulation(Simulation, regime="relativistic"):
             dt = self.timestep()
         saved = self.state.copy()
         saved_alpha = getattr(self.state, "alpha", None)
-        cache = getattr(self.integrator, "_cache", None)
         try:
             rates = self.integrator.step(self.formulation, self.domain, self.state, float(dt))
             s = self.state
@@ -289,8 +287,8 @@ class RelativisticSimulation(Simulation, regime="relativistic"):
             self.state = saved
             if saved_alpha is not None and getattr(self.state, "alpha", None) is None:
                 self.state.alpha = saved_alpha
-            if hasattr(self.integrator, "_cache"):
-                self.integrator._cache = cache
+            # (the integrator's carried rates belong to the state it started from or, if the step
+            # got that far, to the rejected one: its reuse check finds they do not match)
             raise
         # the last stage's rates give the next CFL step; rates() evaluates the new state itself
         self._rates = None

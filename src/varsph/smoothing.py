@@ -69,6 +69,10 @@ class Smoothing:
     radius, :data:`_COMPACT_ABOVE`)."""
     slot_pairs: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     """``(si, sj)`` once built (or given)."""
+    skin: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    """``(positions, radius)`` (sorted frame) the ``lists`` were built at: they hold every pair
+    within ``max(R_s, R_t)`` of those positions, so that an H solve at nearby positions can
+    reuse them (:func:`solve_smoothing_length` with ``near``); ``None`` where they may not."""
 
     @property
     def si(self) -> np.ndarray:
@@ -102,6 +106,7 @@ class Smoothing:
             self.__dict__["_released"] = (domain, np.ascontiguousarray(
                 self.lists.pos[:, :domain.dimension]))
             self.lists = None
+            self.skin = None  # (rebuilt lists hold the pairs within H only)
 
     def neighbour_lists(self) -> NeighbourLists | None:
         """The neighbour lists (rebuilt after :meth:`release_lists`; ``None`` for sums over an
@@ -172,7 +177,7 @@ _UNIFORM = 2
 """Flag of ``opt`` of :func:`_z_term` and :func:`_zx_term`: every particle has the same
 weights (equal masses with the mass reference, for example), so the slot's own weights are
 read for its neighbour's: the same values, one column fewer gathered per weight (the sums are
-the same bit for bit; the passes 1.08-1.20x faster at 1e5: docs/engine.md)."""
+the same bit for bit, the passes faster; measurements: docs/engine.md#uniform-weights-in-the-h-solve)."""
 
 
 @nb.njit(inline="always")
@@ -292,15 +297,15 @@ _COMPACT_ABOVE = memory.TRIM_ABOVE
 """Systems of at least this many particles have the H solve's lists compacted to the pairs
 within ``max(H_i, H_j)`` before the passes that follow (the lists' memory sets the peak of a
 step there); smaller ones keep the candidates of the search radius, whose terms are exact
-zeros: those cost less in the passes than the compaction (full steps at 1e5, one process
-taking turns, 16 turns: 0.1882 against 0.2074 s on one thread, 0.1213 against 0.1412 s on
-two; in another 16 turns 0.2015 against 0.2145 s and 0.1646 against 0.1745 s)."""
+zeros: those cost less in the passes than the compaction (measurements:
+docs/engine.md#uncompacted-lists-for-small-systems). Those lists also serve the H solves of
+nearby positions (:attr:`Smoothing.skin`)."""
 
 _SEARCH = 1.05
 """Search radius of the H solve's candidate lists, in units of the current ``H`` (the guess,
 which the integrator predicts from the velocity divergence): a root beyond it costs a rebuild
-of the lists (measured: 8 extra in the 299 solves of the Sod tube, as with 1.1; the Sedov blasts
-need none), while every list entry is paid in each Newton pass and in memory."""
+of the lists (rare: docs/engine.md#search-radius-of-the-h-solve), while every list entry is
+paid in each Newton pass and in memory."""
 
 
 def _max_radius(domain: Domain) -> float:
@@ -393,6 +398,7 @@ def solve_smoothing_length(
     eta: float,
     tol: float = 1e-10,
     max_iter: int = 100,
+    near: Smoothing | None = None,
 ) -> Smoothing:
     """Solve the H constraint for every particle and return the grad-h quantities.
 
@@ -410,6 +416,12 @@ def solve_smoothing_length(
         Stop when the last Newton step satisfies ``|dH| / H < tol``.
     max_iter:
         Iteration limit per candidate list; exceeding it raises :class:`ConvergenceError`.
+    near:
+        The smoothing of nearby positions (an implicit integrator's previous iterate): where
+        its lists can serve (:attr:`Smoothing.skin`: every root within the radius they were
+        built with, less the displacements since), the solve runs on them in its frame,
+        without a new search; else (a root beyond) it searches as without ``near``. The
+        result is the same to rounding (the sums' order of additions differs).
     """
     d = domain.dimension
     pos = np.ascontiguousarray(positions, dtype=np.float64)
@@ -419,6 +431,10 @@ def solve_smoothing_length(
     if not np.all(np.isfinite(H)) or np.any(H <= 0):
         i = int(np.flatnonzero(~(np.isfinite(H) & (H > 0)))[0])
         raise StateError(f"particle {i}: starting smoothing length must be positive, got {H[i]!r}")
+    if near is not None and near.skin is not None and near.lists is not None:
+        sm = _solve_near(domain, pos, x, z, H, kernel_id, eta, tol, max_iter, near)
+        if sm is not None:
+            return sm
     # Work in the sorted frame (cell order; see Smoothing): indices below are slots, reported
     # as particles through `order`.
     # (cells of the search radius: the lists below are then built in this order, fastest)
@@ -469,8 +485,59 @@ def solve_smoothing_length(
         lists.compact(domain, H)
     if not closed.all():
         list_sums(lists, H, zs, xs, kernel_id, d, active=~closed, out=S)
-    return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, total_iter, False, order, lists,
-                      xs is zs, wider)
+    sm = _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, total_iter, False, order, lists,
+                    xs is zs, wider)
+    if wider:  # (the lists hold every pair within the search radius R of these positions)
+        sm.skin = (pos, R)
+    return sm
+
+
+def _solve_near(domain, pos, x, z, H, kernel_id, eta, tol, max_iter, near):
+    """:func:`solve_smoothing_length` on the lists of ``near`` (its frame and ``skin``), or
+    ``None`` where a root lies beyond what they hold. ``H`` in particle order."""
+    d = domain.dimension
+    order = near.order
+    base, R_built = near.skin
+    ps = take_rows(pos, order)
+    # (positions continued from the lists' own, not wrapped: each slot's neighbours keep their
+    # plain or minimum-image separations across a periodic boundary)
+    step = domain.displacement(ps, base)
+    moved = np.sqrt(np.sum(step**2, axis=1))
+    # every neighbour within R_built - moved_s - moved_t of slot s is in its list
+    R = R_built - moved - float(moved.max(initial=0.0))
+    Hs = take_rows(H, order)
+    if np.any(Hs >= R):
+        return None
+    lists = NeighbourLists(off=near.lists.off, nbr=near.lists.nbr, pos=np.zeros((ps.shape[0], 3)),
+                           length=near.lists.length, inv_length=near.lists.inv_length,
+                           wrap=near.lists.wrap)
+    lists.pos[:, :d] = base + step
+    xs, zs = _sorted_weights(x, z, order)
+    target = eta**d * zs
+    n = ps.shape[0]
+    lo = np.zeros(n)
+    hi = np.full(n, np.inf)
+    active = np.ones(n, dtype=bool)
+    stuck = np.zeros(n, dtype=bool)
+    closed = np.zeros(n, dtype=bool)
+    S = np.zeros((n, 4))
+    iterations = 0
+    for _ in range(max_iter):
+        iterations += 1
+        list_sums(lists, Hs, zs, xs, kernel_id, d, active=active, out=S)
+        more = _newton_step(Hs, S, target, lo, hi, R, active, stuck, closed, tol, d)
+        if stuck.any():
+            return None
+        if not more:
+            break
+    else:
+        return None  # (the full solve iterates further and names the particle)
+    if not closed.all():
+        list_sums(lists, Hs, zs, xs, kernel_id, d, active=~closed, out=S)
+    sm = _from_sums(Hs, S[:, 0::2], S[:, 1::2], d, None, None, iterations, False, order, lists,
+                    xs is zs, True)
+    sm.skin = near.skin
+    return sm
 
 
 def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None, same=False,

@@ -1,0 +1,120 @@
+"""The generalised leapfrog's shortcuts (SPEC §8): an H solve on a nearby iterate's neighbour
+lists, and a primitive recovery started from a nearby state's ``U``, give the same results as
+the plain solve and recovery (to rounding: the order of additions differs), and fall back to
+them where they cannot serve."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from varsph import bench
+from varsph.domain import Domain
+from varsph.eos import ConformalGas, SRIdealGas
+from varsph.integrators import SRLeapfrog
+from varsph.kernels import Kernel
+from varsph.relativistic import RelativisticFormulation, conserved_from_primitive, recover_entropy
+from varsph.relativistic_simulation import RelativisticSimulation
+from varsph.smoothing import solve_smoothing_length
+
+ETA = RelativisticFormulation(kernel="M4", dimension=2).eta
+
+
+def _box(n: int = 900, seed: int = 3):
+    """A perturbed lattice in the periodic unit square (M4, 2-D) and its H solve."""
+    pos, _, N = bench.make_sr_box(n, 2, seed)
+    dom = Domain(2, box=[1.0, 1.0], periodic=True)
+    w = np.full(N, 1.0 / N)
+    kid = Kernel("M4", 2).id
+    H0 = np.full(N, ETA / np.sqrt(N))
+    sm0 = solve_smoothing_length(dom, pos, w, w, H0, kid, ETA)
+    return dom, pos, w, kid, sm0
+
+
+def _same(a, b, bound):
+    for name in ("H", "y", "n_tilde", "omega", "psi"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.max(np.abs(x - y)) <= bound * np.max(np.abs(y)), name
+
+
+def test_h_solve_on_a_nearby_iterates_lists_equals_a_fresh_solve():
+    """Moves of 1e-3 H (the drift iterations move far less), some across the periodic
+    boundary: the solve runs on the lists of the last one (no search), and its H and grad-h
+    sums equal a fresh solve's to 1e-13 relative."""
+    dom, pos, w, kid, sm0 = _box()
+    rng = np.random.default_rng(1)
+    H = sm0.H
+    moved = pos + 1e-3 * H[:, None] * rng.uniform(-1.0, 1.0, pos.shape)
+    edge = np.flatnonzero(pos[:, 0] < 5e-4 * H)  # (pushed across x = 0 and wrapped)
+    moved[edge, 0] -= 1e-3 * H[edge]
+    dom.wrap(moved)
+    near = solve_smoothing_length(dom, moved, w, w, H, kid, ETA, near=sm0)
+    fresh = solve_smoothing_length(dom, moved, w, w, H, kid, ETA)
+    assert near.lists.nbr is sm0.lists.nbr  # (reused, not searched again)
+    _same(near, fresh, 1e-13)
+    # and the lists serve once more from there (the skin is measured from where they were built)
+    again = solve_smoothing_length(dom, moved, w, w, near.H, kid, ETA, near=near)
+    assert again.lists.nbr is sm0.lists.nbr
+    _same(again, fresh, 1e-13)
+
+
+def test_h_solve_searches_again_where_the_lists_cannot_serve():
+    """Moves of 0.3 H exceed the lists' margin: the solve searches again (new lists) and
+    equals the fresh solve."""
+    dom, pos, w, kid, sm0 = _box()
+    rng = np.random.default_rng(2)
+    moved = pos + 0.3 * sm0.H[:, None] * rng.uniform(-1.0, 1.0, pos.shape)
+    dom.wrap(moved)
+    near = solve_smoothing_length(dom, moved, w, w, sm0.H, kid, ETA, near=sm0)
+    fresh = solve_smoothing_length(dom, moved, w, w, sm0.H, kid, ETA)
+    assert near.lists.nbr is not sm0.lists.nbr
+    _same(near, fresh, 1e-13)
+
+
+@pytest.mark.parametrize("eos", [SRIdealGas(5.0 / 3.0), ConformalGas()], ids=["gamma", "conformal"])
+def test_recovery_from_a_guess_equals_the_plain_recovery(eos):
+    """Lorentz factors up to ~10; guesses off by 1e-3 relative, by 50 % and outside the
+    bracket (0): the same primitives to 1e-14 relative."""
+    rng = np.random.default_rng(4)
+    m = 2000
+    v = rng.normal(0.0, 1.0, (m, 2))
+    v *= (0.995 * rng.random(m) / np.linalg.norm(v, axis=1))[:, None]
+    if isinstance(eos, SRIdealGas):
+        n, u = rng.uniform(0.5, 2.0, m), rng.uniform(0.1, 2.0, m)
+        K = eos.entropy_from_internal_energy(n, u)
+        c = conserved_from_primitive(eos, v, n, u=u)
+    else:
+        K = None
+        c = conserved_from_primitive(eos, v, T=rng.uniform(0.5, 2.0, m))
+    plain = recover_entropy(c.N, c.S, eos, K)
+    U = plain.U
+    for guess in (U * (1.0 + 1e-3 * rng.normal(size=m)), 1.5 * U, np.zeros(m)):
+        p = recover_entropy(c.N, c.S, eos, K, guess=guess)
+        for name in ("U", "n", "P", "w", "gamma"):
+            a, b = getattr(p, name), getattr(plain, name)
+            assert np.max(np.abs(a - b) / np.abs(b)) <= 1e-14, name
+        assert np.max(np.abs(p.v - plain.v)) <= 1e-14
+
+
+def test_leapfrog_steps_equal_with_and_without_the_shortcuts():
+    """Five steps of the SR benchmark box (baryon, 2-D): the integrator with its shortcuts
+    (recovery guesses, list reuse) against ``SRLeapfrog(warm=False)`` (every evaluation from
+    scratch): positions and momenta agree to 1e-12 of their scales, and momentum is conserved
+    to 1e-13 in both."""
+    pos, vel, N = bench.make_sr_box(400, 2, 5)
+    runs = []
+    for warm in (True, False):
+        sim = RelativisticSimulation.from_primitives(pos, vel, np.full(N, 1.0 / N), dimension=2,
+                                                     K=np.ones(N), box=np.ones(2), periodic=True)
+        sim.integrator = SRLeapfrog(warm=warm)
+        form, s = sim.formulation, sim.state
+        p0 = form.totals(sim.domain, s.positions, s.S, s.nu, s.thermal, s.H)["momentum"]
+        for _ in range(5):
+            sim.step(0.002)
+        s = sim.state
+        p1 = form.totals(sim.domain, s.positions, s.S, s.nu, s.thermal, s.H)
+        assert np.max(np.abs(p1["momentum"] - p0)) <= 1e-13 * p1["momentum_scale"]
+        runs.append((s.positions.copy(), s.S.copy()))
+    (ra, Sa), (rb, Sb) = runs
+    assert np.max(np.abs(Domain(2, box=[1.0, 1.0], periodic=True).displacement(ra, rb))) <= 1e-12
+    assert np.max(np.abs(Sa - Sb)) <= 1e-12 * np.max(np.abs(Sb))
