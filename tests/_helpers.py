@@ -2,11 +2,48 @@
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
+import pytest
 
 import varsph
 
 REFERENCES = ["mass", "number", "entropy", "energy"]
+
+
+def matrix(axes: dict[str, list[Any]], default: Callable[..., bool],
+           ids: dict[str, list[str]] | None = None) -> tuple[str, list[Any]]:
+    """``@pytest.mark.parametrize(*matrix(...))``: every combination of ``axes`` (argument name
+    -> values; the first axis varies slowest, ids joined in this order, as stacked
+    ``parametrize`` decorators give them), the cases for which ``default(**case)`` is false
+    marked ``slow``.
+
+    Each compiled variant of a gather pass (a kernel, dimension and option flags) costs 15-30 s
+    of a cold start, so the default run keeps the cases whose variants other default tests
+    compile too, and the whole matrix runs with ``-m slow``. An axis ``"a, b"`` takes pairs of
+    values. ``ids`` gives an argument's ids (else ``str`` of a plain value, the name and the
+    value's index for any other, as pytest writes them)."""
+    names = [n.strip() for axis in axes for n in axis.split(",")]
+    params = []
+    for combo in itertools.product(*(list(enumerate(v)) for v in axes.values())):
+        parts, values = [], []
+        for axis, (i, v) in zip(axes, combo, strict=True):
+            sub = [n.strip() for n in axis.split(",")]
+            vals = list(v) if len(sub) > 1 else [v]  # (an axis "a, b": values are pairs)
+            values += vals
+            for name, x in zip(sub, vals, strict=True):
+                if ids and name in ids:
+                    parts.append(ids[name][i])
+                elif x is None or isinstance(x, str | int | float | bool):
+                    parts.append(str(x))
+                else:
+                    parts.append(f"{name}{i}")
+        marks = () if default(**dict(zip(names, values, strict=True))) else pytest.mark.slow
+        params.append(pytest.param(*values, id="-".join(parts), marks=marks))
+    return ",".join(names), params
 
 
 def random_set(dimension: int, reference: str, n: int = 60, seed: int = 3, **kw) -> varsph.Simulation:

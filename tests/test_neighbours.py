@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _helpers import matrix
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -76,8 +77,8 @@ def test_memory_and_count_scale_linearly():
     assert abs(counts[1] / counts[0] - 1.0) < 0.05
 
 
-@pytest.mark.parametrize("d", [1, 2, 3])
-@pytest.mark.parametrize("periodic", [True, False, "mixed"])
+@pytest.mark.parametrize(*matrix({"periodic": [True, False, "mixed"], "d": [1, 2, 3]},
+                                 lambda periodic, d: d < 3 or periodic == "mixed"))  # (3-D: 10 s each)
 def test_pairs_equal_brute_force_many_cells(d, periodic):
     """Larger sets (many cells per axis: the half-radius cell rows, image shifts at the box
     faces), uniform and clumped, with varying radii."""
@@ -117,11 +118,13 @@ def test_neighbour_lists_hold_each_pair_both_ways(case, shrink):
     assert lists.n_pairs == si.size
 
 
-@pytest.mark.parametrize("d", [1, 2, 3])
-@pytest.mark.parametrize("periodic", [True, False, "mixed"])
-@pytest.mark.parametrize("threads", [1, 2])
-@pytest.mark.parametrize("margin", [1.05, 0.01])
-@pytest.mark.parametrize("fill", ["compress", "packed", "portable"])
+# (3-D: each case 5-10 s of brute-force pairs on 2 cores; the default run keeps one 3-D case
+# per fill, the one with the most in it: mixed axes, 2 threads, every region grown)
+@pytest.mark.parametrize(*matrix(
+    {"fill": ["compress", "packed", "portable"], "margin": [1.05, 0.01], "threads": [1, 2],
+     "periodic": [True, False, "mixed"], "d": [1, 2, 3]},
+    lambda fill, margin, threads, periodic, d: d < 3 or (periodic == "mixed" and threads == 2
+                                                         and margin == 0.01)))
 def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, fill, monkeypatch):
     """Positions already in the binning's cell order take the fill without a count (each
     thread appends to its own region; ``margin`` 0.01: every region runs short and is grown),
