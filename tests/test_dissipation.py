@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _helpers import REFERENCES
+from _helpers import REFERENCES, matrix
 
 import varsph
 from varsph.dissipation import Dissipation
@@ -80,11 +80,29 @@ def test_bad_dissipation_settings():
         Dissipation(alpha_u=-1.0)
 
 
-@pytest.mark.parametrize(("dissipation", "terms"),
-                         [(None, "IDEAL"), ({"alpha_u": 0.0}, "VISCOUS"), (True, "DISSIPATIVE")])
-@pytest.mark.parametrize("fixed_h", [False, True])
-@pytest.mark.parametrize("reference", ["mass", "entropy"])
-@pytest.mark.parametrize("uniform", [False, True])
+def _variant(uniform, reference, fixed_h, dissipation, terms):
+    """The ``opt`` of the force pass that the case below compiles: its terms and flags."""
+    from varsph import dissipation as pair_terms
+    from varsph import newtonian, smoothing
+
+    return (getattr(pair_terms, terms) | (newtonian._MASS_WEIGHTS if reference == "mass" else 0)
+            | (smoothing.NO_PSI if fixed_h else 0)
+            | (smoothing.EQUAL_H if uniform and fixed_h else 0)
+            | (newtonian._EQUAL_ALPHA if uniform and dissipation is not None else 0))
+
+
+_COMPILED_BY_OTHER_TESTS = {0, 2, 4, 6, 8, 10, 14, 28, 34, 38, 61}
+"""Force-pass options (3-D M4) that other default tests compile: the ideal and dissipative
+passes of random sets (T3, T14: 0, 2, 4, 6), unequal fixed H (T2: 8, 10, 14), one fixed H with
+the mass weight (T4, fixed H kept: 28; ``varsph bench --mode equal``, viscosity alone: 61) and
+no switch (38, 34). The cases of other variants (each a compile of 15-30 s) are ``slow``."""
+
+
+@pytest.mark.parametrize(*matrix(
+    {"uniform": [False, True], "reference": ["mass", "entropy"], "fixed_h": [False, True],
+     "dissipation, terms": [(None, "IDEAL"), ({"alpha_u": 0.0}, "VISCOUS"),
+                            (True, "DISSIPATIVE")]},
+    lambda **case: _variant(**case) in _COMPILED_BY_OTHER_TESTS))
 def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms, fixed_h,
                                                  reference, uniform):
     """The force pass compiled without the dissipation terms that are off (no dissipation; no
@@ -94,7 +112,7 @@ def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms
     left-out parts are exact zeros (and whose table columns that a variant does not read are
     left unwritten for it)."""
     from varsph import dissipation as pair_terms
-    from varsph import newtonian, smoothing
+    from varsph import newtonian
 
     base = _blob(3, reference)
     s = base.state
@@ -117,11 +135,7 @@ def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms
     monkeypatch.setattr(newtonian, "_force_options", always_full)
     sim.invalidate()
     ref = sim.rates()
-    flags = ((newtonian._MASS_WEIGHTS if reference == "mass" else 0)
-             | (smoothing.NO_PSI if fixed_h else 0)
-             | (smoothing.EQUAL_H if uniform and fixed_h else 0)
-             | (newtonian._EQUAL_ALPHA if uniform and dissipation is not None else 0))
-    assert chosen == [getattr(pair_terms, terms) | flags]
+    assert chosen == [_variant(uniform, reference, fixed_h, dissipation, terms)]
     scale = np.abs(ref.acceleration).max()
     assert np.abs(fast.acceleration - ref.acceleration).max() < 1e-13 * scale
     assert np.abs(fast.du_dt - ref.du_dt).max() < 1e-13 * np.abs(ref.du_dt).max()

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _helpers import REFERENCES, random_set, two_particle_pair
+from _helpers import REFERENCES, matrix, random_set, two_particle_pair
 
 import varsph
 from varsph.smoothing import constraint_residual
@@ -59,9 +59,13 @@ def test_T6_smoothing_length_constraint(reference, d):
     assert res.max() <= 1e-10
 
 
-@pytest.mark.parametrize("fixed_h", [False, True], ids=["variable_H", "fixed_H"])
-@pytest.mark.parametrize("reference", REFERENCES)
-@pytest.mark.parametrize("d", DIMS)
+# (fixed H: each dimension and reference compiles force and kernel-sum passes of its own, flagged
+# psi = 0 and one H for all; the default run keeps 3-D with the mass weight, whose passes other
+# default tests compile too)
+@pytest.mark.parametrize(*matrix({"d": DIMS, "reference": REFERENCES, "fixed_h": [False, True]},
+                                 lambda d, reference, fixed_h: not fixed_h or (d == 3
+                                                                               and reference == "mass"),
+                                 ids={"fixed_h": ["variable_H", "fixed_H"]}))
 def test_T4_force_is_minus_gradient_of_hamiltonian(reference, d, fixed_h):
     """Accelerations equal -dU/dr of the discrete Hamiltonian (central differences, rel 1e-6).
 
@@ -95,8 +99,9 @@ def test_T4_force_is_minus_gradient_of_hamiltonian(reference, d, fixed_h):
 
 
 @pytest.mark.parametrize("d, reference, dissipation",
-                         [(1, "energy", False), (2, "energy", False), (3, "energy", False),
-                          (3, "mass", True), (3, "entropy", True)])
+                         [pytest.param(1, "energy", False, marks=pytest.mark.slow),
+                          pytest.param(2, "energy", False, marks=pytest.mark.slow),
+                          (3, "energy", False), (3, "mass", True), (3, "entropy", True)])
 def test_T2_production_pair_forces_are_opposite_to_rounding(d, reference, dissipation):
     """Two particles, each the other's only neighbour (fixed H): the production force pass
     gives the pair's force on ``a`` (computed from ``a``'s side) and on ``b`` (from ``b``'s).
@@ -105,8 +110,9 @@ def test_T2_production_pair_forces_are_opposite_to_rounding(d, reference, dissip
     pass is compiled with fast-math flags (contraction into fused multiply-adds, reassociation),
     so the two forces are opposite to rounding, not bit for bit. With psi = 0 (fixed H) the
     terms of ``Q_a g_a + Q_b g_b`` (and of the viscosity) have one sign, so no cancellation
-    magnifies it: ``|F_a + F_b| <= 8 eps |F_a|`` (measured: at most 1.6 eps). (The cases are the
-    pass variants other tests compile too: each variant is a compile.)"""
+    magnifies it: ``|F_a + F_b| <= 8 eps |F_a|`` (measured: at most 1.6 eps). (Each case is a
+    pass variant of its own, unequal fixed H: psi = 0; the default run keeps the 3-D ones, which
+    the force-pass variant test compiles too, and 1-D and 2-D are ``slow``.)"""
     rng = np.random.default_rng(11 + d)
     eps = np.finfo(np.float64).eps
     worst = 0.0
@@ -216,8 +222,10 @@ def test_kernel_sums_with_one_weight_array_equal_two(derivatives, with_active):
     assert np.abs(one[rows, 0]).min() > 0.0
 
 
-@pytest.mark.parametrize("derivatives", [True, False])
-@pytest.mark.parametrize("weights", ["x is z", "two uniform", "z only", "x varies"])
+# ("two uniform": the two-weight pass with the flag, a compile that only this case needs, `slow`)
+@pytest.mark.parametrize(*matrix({"weights": ["x is z", "two uniform", "z only", "x varies"],
+                                  "derivatives": [True, False]},
+                                 lambda weights, derivatives: weights != "two uniform"))
 def test_kernel_sums_with_uniform_weights_read_the_slots_own(derivatives, weights, monkeypatch):
     """Where every weight has one value (``smoothing._UNIFORM``), ``list_sums`` reads the
     slot's own weights for its neighbours': the flag is passed exactly then (not where one
