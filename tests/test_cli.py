@@ -66,15 +66,29 @@ def test_validate_unknown_problem(capsys):
     assert "unknown problem to validate 'nosuch'" in capsys.readouterr().err
 
 
-def test_bench_writes_valid_json(tmp_path, capsys):
+@pytest.mark.parametrize("start_times", [
+    False,
+    # (timing the start-ups compiles every pass of a step again, in a fresh numba cache, in a
+    # subprocess: 1-3 minutes on 2 cores, cached or not)
+    pytest.param(True, marks=pytest.mark.slow),
+])
+def test_bench_writes_valid_json(tmp_path, capsys, start_times):
     import json
 
     path = tmp_path / "bench.json"
-    assert main(["bench", "--n", "512", "--threads", "1", "--repeats", "2", "--json", str(path)]) == 0
+    assert main(["bench", "--n", "512", "--threads", "1", "--repeats", "2", "--json", str(path),
+                 *([] if start_times else ["--no-start-times"])]) == 0
     records = json.loads(path.read_text())
     assert len(records) == 1
     rec = records[0]
     for key in ("n", "threads", "particle_updates_per_s", "pairs_per_s", "peak_rss_bytes", "phases"):
         assert key in rec
     assert rec["n"] == 512 and rec["threads"] == 1 and rec["particle_updates_per_s"] > 0
-    assert "updates/s" in capsys.readouterr().out
+    assert ("start_times" in rec) == start_times
+    if start_times:
+        st = rec["start_times"]
+        assert {"first_start_s", "second_start_s"} <= set(st)
+        assert all(v > 0.0 for v in st.values())
+    out = capsys.readouterr().out
+    assert "updates/s" in out
+    assert ("start to first step" in out) == start_times

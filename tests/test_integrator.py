@@ -48,9 +48,11 @@ def test_T10_sound_speed_1d(reference):
     assert abs(c / cs - 1.0) < 5e-3
 
 
-@pytest.mark.parametrize("d", [2, 3])
+@pytest.mark.parametrize("d", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_T10_sound_speed_multi_d(d):
-    """2-D/3-D lattices: Wendland C4 with eta = 3.6 keeps lattice-sum errors below 1 %."""
+    """2-D/3-D lattices: Wendland C4 with eta = 3.6 keeps lattice-sum errors below 1 %. (The
+    Wendland C4 passes are compiled for these cases alone, 3 variants a dimension: 3-D is
+    ``slow``.)"""
     sim = varsph.problems.get("acoustic_wave").build(dimension=d, n=48 if d == 2 else 24,
                                                      layers=10 if d == 2 else 8, kernel="WC4",
                                                      eta=3.6, lattice="cubic")
