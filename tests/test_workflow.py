@@ -333,9 +333,10 @@ def test_interpolated_map_is_exact_for_a_constant_field():
 
 
 @pytest.mark.parametrize("name, params", [
-    ("shock_tube", {"n_left": 200, "t_end": 0.01}),
-    ("square", {"n": 16, "t_end": 0.01}),
-    ("sedov", {"dimension": 3, "n": 16, "t_end": 0.001}),
+    ("shock_tube", {"n_left": 200, "t_end": 0.01}),  # (profiles)
+    ("square", {"n": 16, "t_end": 0.01}),  # (maps)
+    # (slices; the 3-D Sedov blast's first steps compile a force pass no other default test uses)
+    pytest.param("sedov", {"dimension": 3, "n": 16, "t_end": 0.001}, marks=pytest.mark.slow),
 ])
 def test_plot_command(tmp_path, name, params, capsys):
     out = tmp_path / "run"
