@@ -9,9 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
-from functools import cache
 
-import numba as nb
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -20,8 +18,6 @@ from hypothesis import strategies as st
 import varsph
 import varsph.diagnostics
 import varsph.io
-import varsph.kernels
-import varsph.loops
 import varsph.newtonian
 import varsph.plotting
 from varsph import config, problems
@@ -216,36 +212,41 @@ def test_cli_restart_continues_and_refuses_physics_changes(tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- monitor, failures
 
-@nb.njit(inline="always")
-def _broken_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
-    """The step's pair force (SPEC §5 plus dissipation) weakened by 10 % on the particle with the
-    lower slot of each pair: breaks Newton's third law."""
-    f = varsph.newtonian.force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt,
-                                           (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-    w = 0.9 if np.int64(t) > s else 1.0
-    return (acc[0] + w * f[0], acc[1] + w * f[1], acc[2] + w * f[2], acc[3] + f[3],
-            acc[4] + f[4], acc[5] + f[5])
+class _ThirdLawBroken(varsph.newtonian.NewtonianFormulation):
+    """A formulation whose forces on every other particle are weakened by 10 %: the pair
+    forces no longer cancel (Newton's third law broken), so the total momentum drifts. (Through
+    the public constructor, ``Simulation(domain, formulation, state)``; no compiled pass of its
+    own.)"""
+
+    def evaluate(self, *args, **kwargs):
+        rates = super().evaluate(*args, **kwargs)
+        weaken = np.ones(rates.acceleration.shape[0])
+        weaken[::2] = 0.9
+        rates.acceleration = rates.acceleration * weaken[:, None]
+        return rates
 
 
-@cache  # (as the real pass: each kernel, dimension and option compiles once, not every step)
-def _broken_pass(kid, d, opt):
-    @nb.njit(parallel=True)
-    def run(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
-        varsph.loops.gather_with(_broken_term, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), off, nbr, pos,
-                                 length, inv_length, wrap, props, par, kid, d, opt, out,
-                                 np.empty(0, dtype=np.bool_), nt)
-    return run
+def _broken(sim):
+    """``sim``'s particles and settings, run by :class:`_ThirdLawBroken`."""
+    f = sim.formulation
+    form = _ThirdLawBroken(kernel=f.kernel.name, dimension=f.dimension,
+                           reference=f.reference.name, gamma=f.gamma, eta=f.eta,
+                           h_tolerance=f.h_tolerance, fixed_h=f.fixed_h,
+                           dissipation=f.dissipation)
+    return varsph.Simulation(sim.domain, form, sim.state, courant=sim.courant, dt=sim.dt,
+                             parameters=sim.parameters)
 
 
-def test_monitor_stops_a_broken_pair_term(tmp_path, monkeypatch):
-    monkeypatch.setattr(varsph.newtonian, "_force_pass", _broken_pass)
-    sim = problems.get("random_blob").build(n=100)
+def test_monitor_stops_forces_that_break_the_third_law(tmp_path):
+    sim = _broken(problems.get("random_blob").build(n=100))
     with pytest.raises(ConservationError, match="momentum drift .* exceeds monitor.momentum"):
         sim.run(0.2, tmp_path, monitor={"every": 2})
     assert (tmp_path / "diagnostics.csv").exists()
     # turned off, the same run goes on
-    sim = problems.get("random_blob").build(n=100)
+    sim = _broken(problems.get("random_blob").build(n=100))
     sim.run(0.02, monitor=False)
+    assert sim.state.time == pytest.approx(0.02)
+    assert sim.log.max_drift("momentum_drift") > 1e-10  # (the drift the monitor would stop)
 
 
 @pytest.mark.parametrize("name, params, t_end", [
