@@ -14,10 +14,10 @@ Mode ``"equal"`` is the equal-work comparison with other codes (``benchmarks/pys
 fixed ``H``, one neighbour search (cell grid), one density pass and one force pass (ideal gas with Monaghan
 viscosity, no conduction, no switch) per evaluation, fixed time step.
 
-Per-phase times come from wrapping the functions the step calls (``neighbours``: spatial sort,
-pair search and neighbour lists; ``smoothing``: the kernel sums of the H solve and the density;
-``force``: the force pass; ``timestep``: the signal-speed pass) for the duration of the
-benchmark; ``other`` is the rest of the step (EOS, integrator, numpy work). ``pairs`` counts the
+Per-phase times come from the phases the engine marks (:mod:`varsph.phases`: ``neighbours``:
+spatial sort, pair search and neighbour lists; ``smoothing``: the kernel sums of the H solve and
+the density; ``force``: the force pass; ``timestep``: the signal-speed pass), recorded while the
+timed steps run; ``other`` is the rest of the step (EOS, integrator, numpy work). ``pairs`` counts the
 pairs within ``max(H_a, H_b)`` (each once; the gather passes visit each from both sides).
 
 ``steal_fraction`` is the share of the machine's CPU time (all CPUs, idle included, as ``top``'s
@@ -28,7 +28,6 @@ the host's load, not the code, sets the ratio between thread counts.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import platform
@@ -37,15 +36,14 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import newtonian, smoothing
 from ._version import __version__
 from .memory import manage_process_heap
+from .phases import recording
 from .problems import lattice
 from .relativistic_simulation import RelativisticSimulation
 from .simulation import Simulation
@@ -79,43 +77,6 @@ def _steal_fraction(before: tuple[int, int] | None, after: tuple[int, int] | Non
 
 def _peak_rss_bytes() -> int:
     return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024  # Linux: KiB
-
-
-@contextlib.contextmanager
-def _phase_timers(acc: dict[str, float]) -> Iterator[None]:
-    """Accumulate wall time per phase into ``acc`` while the block runs (restores on exit)."""
-    # (module or class, name, phase, whether it returns the compiled pass to time)
-    targets = [(smoothing, "cell_order", "neighbours", False),
-               (smoothing.NeighbourLists, "build", "neighbours", False),
-               (smoothing.NeighbourLists, "compact", "neighbours", False),
-               (smoothing, "list_sums", "smoothing", False),
-               (newtonian, "_force_pass", "force", True),
-               (newtonian, "_signal_pass", "timestep", True)]
-    saved = []
-
-    def timer(f, phase):
-        def timed(*a, **k):
-            t = time.perf_counter()
-            try:
-                return f(*a, **k)
-            finally:
-                acc[phase] = acc.get(phase, 0.0) + time.perf_counter() - t
-        return timed
-
-    for owner, name, phase, factory in targets:
-        raw = owner.__dict__[name]  # (restored as it was: a classmethod stays one)
-        saved.append((owner, name, raw))
-        f = getattr(owner, name)
-        if factory:
-            wrapped = (lambda _f, _p: lambda *a: timer(_f(*a), _p))(f, phase)
-        else:
-            wrapped = timer(f, phase)
-        setattr(owner, name, wrapped)
-    try:
-        yield
-    finally:
-        for owner, name, raw in saved:
-            setattr(owner, name, raw)
 
 
 def make_box(n: int, seed: int = 0, shuffle: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
@@ -194,7 +155,7 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
         for t in threads:
             set_threads(t)
             acc: dict[str, float] = {}
-            with _phase_timers(acc):
+            with recording(acc):
                 start = time.perf_counter()
                 work()
                 dt = time.perf_counter() - start

@@ -29,6 +29,7 @@ from .domain import Domain, nearest_image
 from .errors import StateError
 from .loops import move_down
 from .memory import kept_buffer
+from .phases import timed
 from .simd import (
     COMPRESS_STORE,
     PERMUTE8,
@@ -852,6 +853,7 @@ class CellOrder:
     """The cell size asked for (the cells are at least this wide)."""
 
 
+@timed("neighbours")
 def cell_order(domain: Domain, positions: np.ndarray, cell_size: float) -> CellOrder:
     """The particles binned into cells of about ``cell_size`` (at least, and at most ``4 N``
     cells), numbered by :func:`_cell_id` (axis 0 fastest, rows in blocks along axis 1), and
@@ -1031,6 +1033,7 @@ class NeighbourLists:
     its minimum image (the slot's cell is not adjacent to a periodic boundary)."""
 
     @classmethod
+    @timed("neighbours")
     def build(cls, domain: Domain, positions: np.ndarray, radius: np.ndarray,
               cells: CellOrder | None = None) -> NeighbourLists:
         """The lists of the pairs with ``r < max(R_s, R_t)`` for ``(N, d)`` positions (slots;
@@ -1052,6 +1055,7 @@ class NeighbourLists:
         pass (:func:`varsph.loops.gather_with`), in its order."""
         return self.off, self.nbr, self.pos, self.length, self.inv_length, self.wrap
 
+    @timed("neighbours")
     def compact(self, domain: Domain, radius: np.ndarray) -> None:
         """Keep the neighbours within ``max(R_s, R_t)``."""
         self.off, nbr = compact_csr(self.off, self.nbr, self.pos, self.length, self.inv_length,

@@ -30,6 +30,7 @@ from .errors import ConfigError, StateError
 from .kernels import H_OVER_HDA, Kernel, gradient_factors, w_dwq_iq
 from .loops import FAST, float_bits, gather_with, put_table, scatter_rows, uniform
 from .memory import release_free_memory
+from .phases import phase
 from .reference import Reference, get_reference
 from .simd import wide_vectors
 from .smoothing import (
@@ -393,7 +394,8 @@ class NewtonianFormulation:
         del columns, ih, cf  # (peak memory)
         par = np.array([0.0 if diss is None else diss.alpha_u])
         out_s = np.empty((n, _FORCE_OUTPUTS))  # (every row is written)
-        _force_pass(self.kernel.id, d, opt)(*lists.arrays(), props, par, out_s, n_threads())
+        with phase("force"):
+            _force_pass(self.kernel.id, d, opt)(*lists.arrays(), props, par, out_s, n_threads())
         del props  # (peak memory: the rates below are built without the table)
         out = scatter_rows(out_s, o)
         del out_s
@@ -431,8 +433,9 @@ class NewtonianFormulation:
         put_table(props, [(_SIG_SOUND_SPEED, rates.sound_speed),
                           (_SIG_H, rates.smoothing_length), (_SIG_VELOCITY, velocities)], o)
         out_s = np.zeros((n, 1))
-        _signal_pass(self.kernel.id, d)(*lists.arrays(), props, np.zeros(1),
-                                        out_s.view(np.int64), n_threads())  # (written as bits)
+        with phase("timestep"):
+            _signal_pass(self.kernel.id, d)(*lists.arrays(), props, np.zeros(1),
+                                            out_s.view(np.int64), n_threads())  # (as bits)
         out = scatter_rows(out_s, o)
         return np.maximum(out[:, 0], 2.0 * rates.sound_speed)
 

@@ -25,6 +25,7 @@ from .errors import ConfigError, ConvergenceError, StateError
 from .kernels import NORM, kernel_all, w_qdw
 from .loops import FAST, gather_with, put_table, scatter_rows, take_rows, uniform
 from .neighbours import NeighbourLists, cell_order
+from .phases import timed
 from .threads import n_threads
 
 NO_PSI = 8
@@ -262,6 +263,7 @@ def _sorted_weights(x: np.ndarray, z: np.ndarray,
     return (zs if x is z else take_rows(np.asarray(x, dtype=np.float64), order)), zs
 
 
+@timed("smoothing")
 def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray | None,
               kernel_id: int, d: int, active: np.ndarray | None = None,
               out: np.ndarray | None = None, derivatives: bool = True) -> np.ndarray:
