@@ -528,7 +528,7 @@ def _check_eos(eos: object) -> None:
 
 
 def recover_entropy(N: np.ndarray, S: np.ndarray, eos: SREos, K: np.ndarray | None = None, *,
-                    tol: float = 1e-12, max_iter: int = 100,
+                    tol: float = 1e-8, max_iter: int = 100,
                     guess: np.ndarray | None = None) -> SRPrimitives:
     """Entropy-form conserved -> primitive recovery (SPEC §6.4, ideal flow).
 
@@ -548,8 +548,10 @@ def recover_entropy(N: np.ndarray, S: np.ndarray, eos: SREos, K: np.ndarray | No
     K:
         ``(N,)`` entropy constants ``P = K n**Gamma``, ``>= 0``.
     tol:
-        Stop when a Newton step satisfies ``|dU| <= tol U`` (the error is then of order
-        ``tol**2``; the result is exact to rounding).
+        Stop when a Newton step satisfies ``|dU| <= tol U``. The step is applied: Newton's
+        method converges quadratically, so the relative error is then of order ``tol**2``
+        (``U g''/ g'`` is of order one for both gases), at the default ``1e-8`` rounding level;
+        a tighter ``tol`` costs an iteration that changes nothing.
     max_iter:
         Iteration limit; exceeding it raises :class:`ConvergenceError`.
     guess:
@@ -658,7 +660,7 @@ grid codes (Bryan et al. 1995, ``eta_1 = 1e-3``)."""
 
 
 def recover_dual(N: np.ndarray, S: np.ndarray, eos: SRIdealGas, *, e_tilde: np.ndarray,
-                 K: np.ndarray, eta: float = DUAL_ENERGY_ETA, tol: float = 1e-12,
+                 K: np.ndarray, eta: float = DUAL_ENERGY_ETA, tol: float = 1e-8,
                  max_iter: int = 200) -> SRPrimitives:
     """Dual-energy conserved -> primitive recovery of the Gamma-law gas (SPEC §6.4: "use the
     entropy formulation, or a dual-energy switch, there").
@@ -1107,10 +1109,13 @@ class RelativisticFormulation:
         if S.shape != (n, d):
             raise ConfigError(f"S must have shape ({n}, {d}), got {S.shape}")
         nu = _per_particle("nu", nu, n)
-        for name, arr, ok in (("position", pos, np.isfinite(pos).all(axis=1)),
-                              ("S", S, np.isfinite(S).all(axis=1)),
-                              ("nu", nu, np.isfinite(nu) & (nu > 0.0))):
-            if not ok.all():
+        # (one flat test per array; the rows only to name the first bad particle)
+        for name, arr, fine in (("position", pos, np.isfinite(pos).all()),
+                                ("S", S, np.isfinite(S).all()),
+                                ("nu", nu, np.isfinite(nu).all() and (nu > 0.0).all())):
+            if not fine:
+                ok = (np.isfinite(arr) & (arr > 0.0) if arr.ndim == 1
+                      else np.isfinite(arr).all(axis=1))
                 i = int(np.flatnonzero(~ok)[0])
                 raise StateError(f"particle {i}: {name} must be finite{' and > 0' if name == 'nu' else ''}"
                                  f", got {arr[i]!r}")
