@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _helpers import two_particle_pair
+from _helpers import matrix, two_particle_pair
 
 from varsph.domain import Domain
 from varsph.eos import ConformalGas, SRIdealGas
@@ -24,6 +24,13 @@ CASES = [("baryon", "base"), ("baryon", "entropy_weighted"), ("baryon", "energy"
 CASE_IDS = [f"{b}-{r}" for b, r in CASES]
 VARIATIONAL = [c for c in CASES if c[1] != "energy"]
 VARIATIONAL_IDS = [f"{b}-{r}" for b, r in VARIATIONAL]
+FIXED_H_CASES = matrix({"base, reference": CASES, "fixed_h": [False, True]},
+                       lambda base, reference, fixed_h: not fixed_h or reference == "base",
+                       ids={"base": [b for b, _ in CASES], "reference": [r for _, r in CASES],
+                            "fixed_h": ["variable_H", "fixed_H"]})
+"""Every case with variable ``H``; with fixed ``H`` the default run keeps the ``base`` weight
+(the other weights' fixed-H kernel sums are a pass variant no other default test compiles:
+``slow``)."""
 
 
 def sr_random_set(d: int, base: str = "baryon", reference: str = "base", n: int = 60,
@@ -80,8 +87,9 @@ def two_particle_rates(d: int, rng, base: str = "baryon", dissipation=None):
     return st, form.evaluate(dom, pos, S, nu, th, H, alpha=alpha)
 
 
-@pytest.mark.parametrize("base", ["baryon", "entropy"])
-@pytest.mark.parametrize("d", [1, 2, 3])
+# (1-D: the fixed-H kernel sums in 1-D, a compile no other default test needs, are `slow`)
+@pytest.mark.parametrize(*matrix({"d": [1, 2, 3], "base": ["baryon", "entropy"]},
+                                 lambda d, base: d > 1))
 def test_T2_production_pair_terms_are_opposite_to_rounding(d, base):
     """Two particles, the production force pass: the pair's ``nu dS/dt`` and ``nu de/dt`` on
     ``b`` (computed from ``b``'s side) are minus those on ``a`` to rounding. The pass is
@@ -123,8 +131,7 @@ def test_T3_T5_momentum_angular_momentum_energy_rates(base, reference, d):
     assert np.max(np.abs(first_law - r.de_dt)) <= 1e-13 * np.max(np.abs(r.de_dt))
 
 
-@pytest.mark.parametrize("fixed_h", [False, True], ids=["variable_H", "fixed_H"])
-@pytest.mark.parametrize(("base", "reference"), CASES, ids=CASE_IDS)
+@pytest.mark.parametrize(*FIXED_H_CASES)
 def test_T5_energy_rate_is_time_derivative_along_the_flow(base, reference, fixed_h):
     """de_a/dt = d/dt e_a(r + t v, S + t dS/dt) per particle (central difference, rel 1e-6)."""
     form, dom, st = sr_random_set(2, base, reference, n=60, h_tolerance=1e-14, fixed_h=fixed_h)
@@ -172,8 +179,7 @@ def t4_errors(form, dom, st, n_check=6, seed=5):
     return err_r, err_p, float(r.lorentz.max())
 
 
-@pytest.mark.parametrize("fixed_h", [False, True], ids=["variable_H", "fixed_H"])
-@pytest.mark.parametrize(("base", "reference"), CASES, ids=CASE_IDS)
+@pytest.mark.parametrize(*FIXED_H_CASES)
 def test_T4_eom_from_hamiltonian(base, reference, fixed_h):
     """dS/dt = -(1/nu) dH/dr and dr/dt = v = dH/dp, H = sum nu e, relative <= 1e-6 (2-D)."""
     form, dom, st = sr_random_set(2, base, reference, n=60, h_tolerance=1e-14, fixed_h=fixed_h)
@@ -350,8 +356,10 @@ def test_signal_speed_and_timestep():
     assert dt >= 0.15 * r.smoothing_length.min()
 
 
+@pytest.mark.slow
 def test_T7_1000_steps():
-    """SPEC §9 T7 as written: 1000 steps (about 20 s)."""
+    """SPEC §9 T7 as written: 1000 steps (about 20 s; the default run has the 200-step
+    :func:`test_T7_momentum_and_angular_momentum` for every case)."""
     form, dom, st = sr_random_set(2, "baryon", "base", n=100)
     _, dp, dL = run_blob(form, dom, st, 0.1 * st.H.min(), 1000)
     assert dp <= 1e-13

@@ -41,7 +41,7 @@ def rates(form, dom, st):
 # ------------------------------------------------------------------- pair term, T2 / T14
 
 
-@pytest.mark.parametrize("d", [1, 2, 3])
+@pytest.mark.parametrize("d", [pytest.param(1, marks=pytest.mark.slow), 2, 3])  # (1-D: see T2)
 def test_pair_terms_antisymmetric_and_heating_nonnegative(d):
     """Two particles (fixed H; the production force pass, SPEC §7): the viscous heating is the
     same on both (``nu_a heating_a = nu_b heating_b``) and ``>= 0``, the conduction and the
