@@ -91,11 +91,12 @@ def _variant(uniform, reference, fixed_h, dissipation, terms):
             | (newtonian._EQUAL_ALPHA if uniform and dissipation is not None else 0))
 
 
-_COMPILED_BY_OTHER_TESTS = {0, 2, 4, 6, 8, 10, 14, 28, 34, 38, 61}
+_COMPILED_BY_OTHER_TESTS = {0, 2, 4, 6, 8, 14, 28, 38, 61}
 """Force-pass options (3-D M4) that other default tests compile: the ideal and dissipative
-passes of random sets (T3, T14: 0, 2, 4, 6), unequal fixed H (T2: 8, 10, 14), one fixed H with
-the mass weight (T4, fixed H kept: 28; ``varsph bench --mode equal``, viscosity alone: 61) and
-no switch (38, 34). The cases of other variants (each a compile of 15-30 s) are ``slow``."""
+passes of random sets (T3, T14: 0, 2, 4, 6), unequal fixed H (T2: 8, 14), one fixed H with the
+mass weight (T4, fixed H kept: 28; ``varsph bench --mode equal``, viscosity alone: 61) and the
+mass weight without the switch (``varsph bench``: 38). The cases of other variants (each a
+compile of 15-30 s) are ``slow``."""
 
 
 @pytest.mark.parametrize(*matrix(

@@ -101,7 +101,8 @@ def test_T4_force_is_minus_gradient_of_hamiltonian(reference, d, fixed_h):
 @pytest.mark.parametrize("d, reference, dissipation",
                          [pytest.param(1, "energy", False, marks=pytest.mark.slow),
                           pytest.param(2, "energy", False, marks=pytest.mark.slow),
-                          (3, "energy", False), (3, "mass", True), (3, "entropy", True)])
+                          (3, "energy", False), (3, "mass", True),
+                          pytest.param(3, "entropy", True, marks=pytest.mark.slow)])
 def test_T2_production_pair_forces_are_opposite_to_rounding(d, reference, dissipation):
     """Two particles, each the other's only neighbour (fixed H): the production force pass
     gives the pair's force on ``a`` (computed from ``a``'s side) and on ``b`` (from ``b``'s).
@@ -111,8 +112,8 @@ def test_T2_production_pair_forces_are_opposite_to_rounding(d, reference, dissip
     so the two forces are opposite to rounding, not bit for bit. With psi = 0 (fixed H) the
     terms of ``Q_a g_a + Q_b g_b`` (and of the viscosity) have one sign, so no cancellation
     magnifies it: ``|F_a + F_b| <= 8 eps |F_a|`` (measured: at most 1.6 eps). (Each case is a
-    pass variant of its own, unequal fixed H: psi = 0; the default run keeps the 3-D ones, which
-    the force-pass variant test compiles too, and 1-D and 2-D are ``slow``.)"""
+    pass variant of its own, unequal fixed H: psi = 0; the default run keeps the ideal energy
+    weight and the dissipative mass weight in 3-D, the others are ``slow``.)"""
     rng = np.random.default_rng(11 + d)
     eps = np.finfo(np.float64).eps
     worst = 0.0
@@ -262,8 +263,9 @@ def test_kernel_sums_with_uniform_weights_read_the_slots_own(derivatives, weight
     assert np.abs(got[:, 0]).min() > 0.0
 
 
-@pytest.mark.parametrize("reference", ["mass", "entropy"])
-@pytest.mark.parametrize("d", [1, 3])
+# (3-D entropy: a force pass variant, dissipation without the switch, no other default test compiles)
+@pytest.mark.parametrize(*matrix({"d": [1, 3], "reference": ["mass", "entropy"]},
+                                 lambda d, reference: d == 1 or reference == "mass"))
 def test_search_lists_kept_give_the_rates_of_compacted_lists(reference, d, monkeypatch):
     """Below ``smoothing._COMPACT_ABOVE`` particles the H solve's lists keep the candidates of
     the search radius (``lists_wider``): they hold more entries than the pairs within
