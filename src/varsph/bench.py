@@ -323,7 +323,7 @@ def start_times(cache_dir: str | Path | None = None) -> dict[str, float]:
             res = subprocess.run([sys.executable, "-c", _START_SCRIPT], env=env, capture_output=True,
                                  text=True, check=True)
             out[key] = time.perf_counter() - t
-            out[key.replace("_s", "_step_s")] = float(res.stdout.strip().splitlines()[-1])
+            out[key.removesuffix("_s") + "_step_s"] = float(res.stdout.strip().splitlines()[-1])
         return out
 
 
