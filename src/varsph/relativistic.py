@@ -200,6 +200,19 @@ def _solve_U(N, s, K, kind, par, tol, max_iter, U0):
     return U, NOT_CONVERGED, max_iter
 
 
+@nb.njit(cache=True, inline="always")
+def _input_status(N, s, K):
+    """Status of one particle's recovery inputs: ``NON_FINITE``, ``NON_POSITIVE_DENSITY``
+    (``N <= 0``), ``BAD_ENTROPY`` (``K < 0``) or ``OK``."""
+    if not (np.isfinite(N) and np.isfinite(s) and np.isfinite(K)):
+        return NON_FINITE
+    if N <= 0.0:
+        return NON_POSITIVE_DENSITY
+    if K < 0.0:
+        return BAD_ENTROPY
+    return OK
+
+
 @nb.njit(cache=True)
 def _recover_entropy_rows(i0, i1, N, S, K, kind, par, tol, max_iter, U0, v, lor, Uo, n, q,
                           status, iters):
@@ -219,16 +232,9 @@ def _recover_entropy_rows(i0, i1, N, S, K, kind, par, tol, max_iter, U0, v, lor,
         Uo[i] = 0.0
         n[i] = np.nan
         q[i] = np.nan
-        status[i] = OK
         iters[i] = 0
-        if not (np.isfinite(Ni) and np.isfinite(s) and np.isfinite(Ki)):
-            status[i] = NON_FINITE
-            continue
-        if Ni <= 0.0:
-            status[i] = NON_POSITIVE_DENSITY
-            continue
-        if Ki < 0.0:
-            status[i] = BAD_ENTROPY
+        status[i] = _input_status(Ni, s, Ki)
+        if status[i] != OK:
             continue
         ni = Ni
         if s != 0.0:
@@ -434,14 +440,8 @@ def _recover_dual_gamma_kernel(N, S, et, K, G, eta, tol, max_iter, nt):
             s = _norm_row(S, i)
             eti = et[i]
             Ki = K[i]
-            if not (np.isfinite(Ni) and np.isfinite(s) and np.isfinite(eti) and np.isfinite(Ki)):
-                status[i] = NON_FINITE
-                continue
-            if Ni <= 0.0:
-                status[i] = NON_POSITIVE_DENSITY
-                continue
-            if Ki < 0.0:
-                status[i] = BAD_ENTROPY
+            status[i] = NON_FINITE if not np.isfinite(eti) else _input_status(Ni, s, Ki)
+            if status[i] != OK:
                 continue
             if eti < 0.0:  # e < 1: below the rest mass, no state in either form
                 status[i] = ACAUSAL
