@@ -227,10 +227,11 @@ def test_kernel_sums_with_one_weight_array_equal_two(derivatives, with_active):
 @pytest.mark.parametrize(*matrix({"weights": ["x is z", "two uniform", "z only", "x varies"],
                                   "derivatives": [True, False]},
                                  lambda weights, derivatives: weights != "two uniform"))
-def test_kernel_sums_with_uniform_weights_read_the_slots_own(derivatives, weights, monkeypatch):
+def test_kernel_sums_with_uniform_weights_read_the_slots_own(derivatives, weights):
     """Where every weight has one value (``smoothing._UNIFORM``), ``list_sums`` reads the
-    slot's own weights for its neighbours': the flag is passed exactly then (not where one
-    weight varies), and the sums equal those of the pass that gathers them to rounding. The two
+    slot's own weights for its neighbours': the pass recorded (``recording_passes``) takes the
+    flag exactly then (not where one weight varies, nor with ``uniform_weights=False``), and
+    the sums equal those of the pass that gathers them to rounding. The two
     are differently compiled loops under fast-math flags (reassociation, contraction): bit for
     bit on one instruction set (AVX-512), not on another (AVX2), so the bound is 1e-14 of each
     column's largest value."""
@@ -246,18 +247,11 @@ def test_kernel_sums_with_uniform_weights_read_the_slots_own(derivatives, weight
     x = {"x is z": z, "two uniform": np.full(n, 1.9), "z only": None,
          "x varies": rng.uniform(0.5, 1.5, n)}[weights]
     lists = NeighbourLists.build(Domain(3, box=[1.0] * 3, periodic=True), pos, H)
-    opts = []
-    for name in ("_z_pass", "_zx_pass"):
-        real = getattr(smoothing, name)
-
-        def spy(kid, d, opt=0, real=real):
-            opts.append(opt)
-            return real(kid, d, opt)
-        monkeypatch.setattr(smoothing, name, spy)
-    got = smoothing.list_sums(lists, H, z, x, 0, 3, derivatives=derivatives)
-    monkeypatch.setattr(smoothing, "uniform", lambda a: False)
-    gathered = smoothing.list_sums(lists, H, z, x, 0, 3, derivatives=derivatives)
-    assert [bool(o & smoothing._UNIFORM) for o in opts] == [weights != "x varies", False]
+    with smoothing.recording_passes() as log:
+        got = smoothing.list_sums(lists, H, z, x, 0, 3, derivatives=derivatives)
+        gathered = smoothing.list_sums(lists, H, z, x, 0, 3, derivatives=derivatives,
+                                       uniform_weights=False)
+    assert [p.uniform for p in log] == [weights != "x varies", False]
     scale = np.abs(gathered).max(axis=0)
     assert (np.abs(got - gathered).max(axis=0) <= 1e-14 * scale).all()
     assert np.abs(got[:, 0]).min() > 0.0
@@ -266,8 +260,9 @@ def test_kernel_sums_with_uniform_weights_read_the_slots_own(derivatives, weight
 # (3-D entropy: a force pass variant, dissipation without the switch, no other default test compiles)
 @pytest.mark.parametrize(*matrix({"d": [1, 3], "reference": ["mass", "entropy"]},
                                  lambda d, reference: d == 1 or reference == "mass"))
-def test_search_lists_kept_give_the_rates_of_compacted_lists(reference, d, monkeypatch):
-    """Below ``smoothing._COMPACT_ABOVE`` particles the H solve's lists keep the candidates of
+def test_search_lists_kept_give_the_rates_of_compacted_lists(reference, d):
+    """Below ``smoothing._COMPACT_ABOVE`` particles (``smoothing.compacting_above`` sets it:
+    never, always) the H solve's lists keep the candidates of
     the search radius (``lists_wider``): they hold more entries than the pairs within
     ``max(H_a, H_b)``, the step's rates (acceleration, du/dt, density, H, signal speed, with
     viscosity and conduction) equal those over the compacted lists to rounding, and the pair
@@ -278,10 +273,10 @@ def test_search_lists_kept_give_the_rates_of_compacted_lists(reference, d, monke
     s = sim.state
     out = {}
     for above in (10**9, 0):  # (kept; compacted)
-        monkeypatch.setattr(smoothing, "_COMPACT_ABOVE", above)
-        r = sim.formulation.evaluate(sim.domain, s.positions, s.velocities, s.masses, s.thermal,
-                                     s.smoothing_length, alpha=s.alpha)
-        sig = sim.formulation.signal_speed(sim.domain, s.positions, s.velocities, r)
+        with smoothing.compacting_above(above):
+            r = sim.formulation.evaluate(sim.domain, s.positions, s.velocities, s.masses,
+                                         s.thermal, s.smoothing_length, alpha=s.alpha)
+            sig = sim.formulation.signal_speed(sim.domain, s.positions, s.velocities, r)
         out[above] = (r, sig)
     (wide, sig_w), (exact, sig_e) = out[10**9], out[0]
     assert wide.smoothing.lists_wider and not exact.smoothing.lists_wider
@@ -303,7 +298,7 @@ def test_search_lists_kept_give_the_rates_of_compacted_lists(reference, d, monke
 @pytest.mark.parametrize("guess", ["perturbed", "solved"])
 @pytest.mark.parametrize("reference", ["mass", "energy"])
 @pytest.mark.parametrize("d", [1, 3])
-def test_h_solve_sums_are_those_at_the_returned_H(reference, d, guess, monkeypatch):
+def test_h_solve_sums_are_those_at_the_returned_H(reference, d, guess):
     """Slots whose last Newton correction is at rounding level keep the ``H`` of their last
     sums and skip the closing pass (``smoothing._CLOSED``): the solve's ``y``, ``n_tilde``,
     ``Omega`` and ``psi`` are still exactly the sums at the ``H`` it returns (a pass over all
@@ -318,17 +313,10 @@ def test_h_solve_sums_are_those_at_the_returned_H(reference, d, guess, monkeypat
     H0 = f.smooth(sim.domain, s.positions, x, z, s.smoothing_length).H
     rng = np.random.default_rng(5)
     start = H0 * (1.0 + 1e-4 * rng.uniform(-1.0, 1.0, H0.size)) if guess == "perturbed" else H0
-    calls = []
-    real = smoothing.list_sums
-
-    def counting(lists, H, *args, active=None, **kw):
-        calls.append(H.size if active is None else int(np.count_nonzero(active)))
-        return real(lists, H, *args, active=active, **kw)
-
-    monkeypatch.setattr(smoothing, "list_sums", counting)
-    sm = smoothing.solve_smoothing_length(sim.domain, s.positions, x, z, start, f.kernel.id,
-                                          f.eta, tol=f.h_tolerance)
-    monkeypatch.setattr(smoothing, "list_sums", real)
+    with smoothing.recording_passes() as log:
+        sm = smoothing.solve_smoothing_length(sim.domain, s.positions, x, z, start, f.kernel.id,
+                                              f.eta, tol=f.h_tolerance)
+    calls = [p.slots for p in log]  # (the slots each pass of the solve summed)
     again = smoothing.resum(sm, x, z, f.kernel.id, d)
     for name in ("y", "n_tilde", "omega", "psi"):
         assert np.array_equal(getattr(sm, name), getattr(again, name)), name

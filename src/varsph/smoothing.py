@@ -13,6 +13,8 @@ and ``y_a = sum_b x_b W(r_ab, H_a)``.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cache
 
@@ -255,6 +257,48 @@ def _finish_sums(out, props, active, C, W0, dW0, d, nw, same):
             out[s, 2 * k + 1] = -cw * ih * out[s, 2 * k + 1] + wt * dW0 * ihd * ih
 
 
+@dataclass(frozen=True)
+class SumPass:
+    """One kernel-sum pass of :func:`list_sums`, as :func:`recording_passes` records it."""
+
+    slots: int
+    """Slots summed (all, or those set in ``active``)."""
+    weights: int
+    """Weight arrays the pass reads: 2 (``x`` and ``z``), or 1 (``z`` alone, or ``x is z``)."""
+    derivatives: bool
+    """Whether the neighbour sums of the ``dW/dH`` columns were taken."""
+    uniform: bool
+    """Whether the pass read each slot's own weights for its neighbours' (every weight has one
+    value: the flag ``_UNIFORM``)."""
+
+
+_PASS_LOGS: list[list[SumPass]] = []
+"""The lists of the pass recordings open now (:func:`recording_passes`)."""
+
+
+@contextlib.contextmanager
+def recording_passes(log: list[SumPass] | None = None) -> Iterator[list[SumPass]]:
+    """Append a :class:`SumPass` to ``log`` (a new list where none is given; the block's
+    value) for each pass of :func:`list_sums` run inside the block: the H solve's Newton passes
+    and its closing pass, the sums of :func:`resum` and :func:`fixed_smoothing`. What the
+    solve costs (passes and slots summed) and which compiled variant each pass took, for
+    benchmarks and tests; outside a recording nothing is recorded (one check per pass)."""
+    log = [] if log is None else log
+    _PASS_LOGS.append(log)
+    try:
+        yield log
+    finally:
+        _PASS_LOGS.remove(log)
+
+
+def _record_pass(n: int, active: np.ndarray | None, nw: int, opt: int) -> None:
+    slots = n if active is None else int(np.count_nonzero(active))
+    rec = SumPass(slots=slots, weights=nw, derivatives=not (opt & _NO_DERIVATIVES),
+                  uniform=bool(opt & _UNIFORM))
+    for log in _PASS_LOGS:
+        log.append(rec)
+
+
 def _sorted_weights(x: np.ndarray, z: np.ndarray,
                     order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The weights ``(x, z)`` in the sorted frame ``order``, as float64; one array for both
@@ -266,7 +310,8 @@ def _sorted_weights(x: np.ndarray, z: np.ndarray,
 @timed("smoothing")
 def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray | None,
               kernel_id: int, d: int, active: np.ndarray | None = None,
-              out: np.ndarray | None = None, derivatives: bool = True) -> np.ndarray:
+              out: np.ndarray | None = None, derivatives: bool = True,
+              uniform_weights: bool = True) -> np.ndarray:
     """Kernel sums at each slot's own ``H`` over its neighbour list, self term included
     (sorted frame; SPEC §3.2). The lists must hold every particle within ``H`` of a slot.
 
@@ -274,7 +319,11 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     ``active`` (bool) only those slots are computed; the other rows of ``out`` are left.
     ``derivatives=False`` (with ``x``; for fixed H) skips the neighbour sums of the ``dW/dH``
     columns, which then hold the self term only. With ``x is z`` (one array: the mass and
-    number references) one pass gives both weights' sums.
+    number references) one pass gives both weights' sums. Where every weight has one value
+    (equal masses with the mass reference, say) the pass reads each slot's own weights for its
+    neighbours' (the same sums to rounding, faster); ``uniform_weights=False`` gathers them
+    anyway (the general pass: to compare the two, or to measure what the uniform one saves).
+    A pass run inside :func:`recording_passes` is recorded there.
     """
     nw = 1 if x is None else 2
     n = H.size
@@ -285,8 +334,10 @@ def list_sums(lists: NeighbourLists, H: np.ndarray, z: np.ndarray, x: np.ndarray
     act = np.empty(0, dtype=np.bool_) if active is None else active
     same = x is z  # (the mass and number references: one sum serves both weights)
     opt = 0 if derivatives or x is None else _NO_DERIVATIVES
-    if uniform(z) and (x is None or same or uniform(x)):
+    if uniform_weights and uniform(z) and (x is None or same or uniform(x)):
         opt |= _UNIFORM
+    if _PASS_LOGS:
+        _record_pass(n, active, 1 if x is None or same else 2, opt)
     run = (_z_pass(int(kernel_id), int(d), opt) if x is None or same
            else _zx_pass(int(kernel_id), int(d), opt))
     run(*lists.arrays(), props, out, act, n_threads())
@@ -301,7 +352,23 @@ within ``max(H_i, H_j)`` before the passes that follow (the lists' memory sets t
 step there); smaller ones keep the candidates of the search radius, whose terms are exact
 zeros: those cost less in the passes than the compaction (measurements:
 docs/engine.md#uncompacted-lists-for-small-systems). Those lists also serve the H solves of
-nearby positions (:attr:`Smoothing.skin`)."""
+nearby positions (:attr:`Smoothing.skin`). :func:`compacting_above` sets it for a block."""
+
+
+@contextlib.contextmanager
+def compacting_above(n_particles: int) -> Iterator[None]:
+    """Inside the block, the H solves compact their lists from ``n_particles`` particles on
+    instead of :data:`_COMPACT_ABOVE` (restored after it): ``0`` compacts them always, a number
+    above the system's size never. To measure where compaction starts to pay, or to compare
+    the rates over kept and compacted lists (the same to rounding). Process-wide while it is
+    open, like the settings it stands for."""
+    global _COMPACT_ABOVE
+    old = _COMPACT_ABOVE
+    _COMPACT_ABOVE = int(n_particles)
+    try:
+        yield
+    finally:
+        _COMPACT_ABOVE = old
 
 _SEARCH = 1.05
 """Search radius of the H solve's candidate lists, in units of the current ``H`` (the guess,
