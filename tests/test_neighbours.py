@@ -10,17 +10,7 @@ from hypothesis import strategies as st
 
 from varsph.domain import Domain
 from varsph.errors import StateError
-from varsph.neighbours import (
-    _FILL_COMPRESS,
-    _FILL_PACKED,
-    _FILL_PORTABLE,
-    NeighbourLists,
-    brute_force_pairs,
-    find_pairs,
-)
-
-_FILLS = {"compress": _FILL_COMPRESS, "packed": _FILL_PACKED, "portable": _FILL_PORTABLE}
-"""The list fills of :func:`varsph.neighbours._slot_lists` (the same lists each way)."""
+from varsph.neighbours import FILLS, NeighbourLists, brute_force_pairs, find_pairs
 
 
 @st.composite
@@ -125,7 +115,7 @@ def test_neighbour_lists_hold_each_pair_both_ways(case, shrink):
      "periodic": [True, False, "mixed"], "d": [1, 2, 3]},
     lambda fill, margin, threads, periodic, d: d < 3 or (periodic == "mixed" and threads == 2
                                                          and margin == 0.01)))
-def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, fill, monkeypatch):
+def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, fill):
     """Positions already in the binning's cell order take the fill without a count (each
     thread appends to its own region; ``margin`` 0.01: every region runs short and is grown),
     through the compress-store blocks (on a CPU without the instruction LLVM emulates it), the
@@ -136,10 +126,7 @@ def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, fill, monke
     for any thread count."""
     import numba
 
-    from varsph import neighbours
     from varsph.neighbours import spatial_order
-    monkeypatch.setattr(neighbours, "_REGION_MARGIN", margin)
-    monkeypatch.setattr(neighbours, "_FILL", _FILLS[fill])
 
     rng = np.random.default_rng(7 * d + threads)
     per = [k % 2 == 0 for k in range(d)] if periodic == "mixed" else periodic
@@ -156,9 +143,9 @@ def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, fill, monke
     old = numba.get_num_threads()
     try:
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-        lists = NeighbourLists.build(dom, x, R)
+        lists = NeighbourLists.build(dom, x, R, fill=fill, region_margin=margin)
         numba.set_num_threads(1)
-        serial = NeighbourLists.build(dom, x, R)
+        serial = NeighbourLists.build(dom, x, R, fill=fill, region_margin=margin)
     finally:
         numba.set_num_threads(old)
     sizes = np.diff(lists.off)
@@ -228,14 +215,13 @@ def test_neighbour_lists_over_many_row_blocks(periodic):
         assert len(entries) == lists.nbr.size and entries == both
 
 
-def test_compress_store_lists_equal_the_portable_ones(monkeypatch):
+def test_compress_store_lists_equal_the_portable_ones():
     """The vector fills (:func:`varsph.simd.neighbours8`, compress-store, and
     :func:`varsph.simd.neighbours8_packed`/``neighbours8_unshifted``, packed lanes), the vector
     compactions (:func:`varsph.simd.compress8` and ``compress8_packed``) and the portable
     loops give the same lists in the same order, bit for bit (on a CPU without compress-store
     too: LLVM emulates it): on a lattice with pairs at exactly r = R (across the periodic
     boundary too) and on random points with unequal radii, in 1-D to 3-D."""
-    from varsph import neighbours
     from varsph.neighbours import spatial_order
     rng = np.random.default_rng(11)
     cases = []
@@ -251,16 +237,32 @@ def test_compress_store_lists_equal_the_portable_ones(monkeypatch):
         x = np.ascontiguousarray(x[spatial_order(dom, x, float(R.max()))])
         got = {}
         for fill in ("compress", "packed", "portable"):
-            monkeypatch.setattr(neighbours, "_FILL", _FILLS[fill])
-            monkeypatch.setattr(neighbours, "_KEEP", _FILLS[fill])
-            lists = NeighbourLists.build(dom, x, R)
+            lists = NeighbourLists.build(dom, x, R, fill=fill)
             full = (lists.off.copy(), lists.nbr.copy())
-            lists.compact(dom, 0.8 * R)  # (the compaction's blocks of 8 and its scalar rest)
+            lists.compact(dom, 0.8 * R, keep=fill)  # (the compaction's blocks of 8 and its scalar rest)
             got[fill] = full + (lists.off, lists.nbr)
         assert 0 < got["portable"][3].size < got["portable"][1].size
         for fill in ("compress", "packed"):
             for a, b in zip(got[fill], got["portable"], strict=True):
                 assert np.array_equal(a, b)
+
+
+def test_unknown_fills_and_margins_are_rejected():
+    """``fill``, ``keep`` and ``region_margin`` take the names of ``FILLS`` (or ``None``) and a
+    positive margin; anything else raises before a list is written."""
+    dom = Domain(1, box=[1.0], periodic=True)
+    x = np.linspace(0.0, 1.0, 20, endpoint=False)[:, None]
+    R = np.full(20, 0.12)
+    with pytest.raises(ValueError, match="fill must be one of"):
+        NeighbourLists.build(dom, x, R, fill="avx")
+    for margin in (0.0, -1.0, np.nan):
+        with pytest.raises(ValueError, match="region_margin"):
+            NeighbourLists.build(dom, x, R, region_margin=margin)
+    lists = NeighbourLists.build(dom, x, R, fill="portable", region_margin=0.5)
+    entries = lists.nbr.copy()
+    with pytest.raises(ValueError, match="keep must be one of"):
+        lists.compact(dom, 0.5 * R, keep="avx")
+    assert np.array_equal(lists.nbr, entries)
 
 
 @pytest.mark.parametrize("fill", ["compress", "packed", "portable"])
@@ -291,7 +293,7 @@ def test_the_fill_writes_nothing_past_its_region(fill):
         off = np.zeros(n + 1, dtype=np.int64)
         state = np.array([[0, 0, end, 0]], dtype=np.int64)
         nbm._slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, nbm._APPEND, 1,
-                        state, _FILLS[fill], 1)
+                        state, FILLS[fill], 1)
         stop, filled = int(state[0, 0]), int(state[0, 1])
         assert 0 <= stop < n and filled <= end
         assert np.all(nbr[end:] == sentinel)

@@ -598,12 +598,30 @@ _REGION_MARGIN = 1.05
 """Size of a thread's region of the lists (:func:`_append_lists`) over the neighbours
 expected from its sampled cells: a region that runs short is grown (one copy of it)."""
 
+FILLS = {"portable": _FILL_PORTABLE, "compress": _FILL_COMPRESS, "packed": _FILL_PACKED}
+"""The names of the ways to write and compact the lists (``fill`` of
+:meth:`NeighbourLists.build`, ``keep`` of :meth:`NeighbourLists.compact`): the same lists bit
+for bit each way, at different speeds. ``"compress"``: blocks of 8 through a compress-store
+(:data:`varsph.simd.COMPRESS_STORE`; LLVM emulates it on a CPU without one); ``"packed"``: the
+packed lanes from a table and an 8-lane store (any CPU); ``"portable"``: plain loops."""
 
-def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
+
+def _way(name: str | None, default: int, what: str) -> int:
+    """The code in :data:`FILLS` of ``name`` (``None``: ``default``)."""
+    if name is None:
+        return default
+    try:
+        return FILLS[name]
+    except KeyError:
+        raise ValueError(f"{what} must be one of {sorted(FILLS)} or None, got {name!r}") from None
+
+
+def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt, fill=_FILL,
+                  margin=_REGION_MARGIN):
     """The lists of an identity ``order`` through :func:`_slot_lists` ``_APPEND``, without a
     counting pass: each thread's region is sized from the neighbours of a sample of its cells
-    (times ``_REGION_MARGIN``), grown (the filled part copied) when it runs short, and the
-    regions joined in the end."""
+    (times ``margin``, :data:`_REGION_MARGIN`), grown (the filled part copied) when it runs
+    short, and the regions joined in the end; ``fill`` (:data:`_FILL`) writes them."""
     n = order.size
     ncells = start.size - 1
     off = np.zeros(n + 1, dtype=np.int64)
@@ -621,7 +639,7 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
     # (room at a region's end for a slot's candidates, which bound its writes: twice the most
     # of a sampled slot; a slot with more makes its region grow)
     spare = 2 * int(state[:, 3].max()) + _PAD
-    need = (_REGION_MARGIN * per * slots).astype(np.int64) + spare
+    need = (margin * per * slots).astype(np.int64) + spare
     base = np.concatenate([[0], np.cumsum(need)[:-1]]).astype(np.int64)
     # (below memory.TRIM_ABOVE particles the buffer of the last build, its pages resident)
     nbr = kept_buffer("lists", int(need.sum()), np.uint32, n)
@@ -630,7 +648,7 @@ def _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt):
     state[:, 2] = base + need
     while True:
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, nbr, _APPEND, 1, state,
-                    _FILL, nt)
+                    fill, nt)
         short = state[:, 0] < n
         if not short.any():
             break
@@ -780,9 +798,11 @@ def neighbour_lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
 
 
 def _lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
-           cells: CellOrder | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+           cells: CellOrder | None = None, fill: int = _FILL,
+           margin: float = _REGION_MARGIN) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`neighbour_lists` and the particles' :func:`_wrap_flags` (uint8 ``(N,)``; all 1
-    where the pairs come from the explicit stencil of a small periodic box)."""
+    where the pairs come from the explicit stencil of a small periodic box); ``fill`` and
+    ``margin`` as in :func:`_append_lists`."""
     pos, R, per3, length3 = _checked(domain, positions, radius)
     n, d = pos.shape
     if n == 0:
@@ -805,7 +825,8 @@ def _lists(domain: Domain, positions: np.ndarray, radius: np.ndarray,
     if np.all((per3 == 0) | (ncell3 >= 3)):
         wrap = _wrap_flags(start, ncell3, per3, length3, order, nt)
         if identity:
-            return _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt) + (wrap,)
+            return _append_lists(sp, sR2, start, ncell3, per3, length3, order, nt, fill,
+                                 margin) + (wrap,)
         off = np.zeros(n + 1, dtype=np.int64)
         state = np.zeros((nt, 4), dtype=np.int64)
         _slot_lists(sp, sR2, start, ncell3, per3, length3, order, off, np.empty(0, np.uint32),
@@ -996,16 +1017,19 @@ def _csr_join(off, nbr, ends, new_off, nt):
 
 
 def compact_csr(off: np.ndarray, nbr: np.ndarray, pos: np.ndarray, length: np.ndarray,
-                inv_length: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                inv_length: np.ndarray, radius: np.ndarray,
+                keep: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The lists ``(off, nbr)`` of the neighbours within ``max(R_s, R_t)`` (order kept):
     ``nbr`` is compacted in place (the lists are its first ``off[-1]`` entries, in parallel
     per thread range, then one forward move per range); ``off`` is new. ``pos`` is ``(N, 3)``, ``length`` and
-    ``inv_length`` as in :class:`NeighbourLists`."""
+    ``inv_length`` as in :class:`NeighbourLists`. ``keep``: how the lists are compacted, a name
+    of :data:`FILLS` (``None``: the fastest this CPU has, :data:`_KEEP`; the same lists each
+    way)."""
     nt = n_threads()
     kept = np.empty(off.size - 1, dtype=np.int64)
     ends = np.zeros(nt, dtype=np.int64)
     _csr_keep(off, nbr, pos, length, inv_length, np.ascontiguousarray(radius, dtype=np.float64),
-              kept, ends, _KEEP, nt)
+              kept, ends, _way(keep, _KEEP, "keep"), nt)
     new_off = np.zeros(off.size, dtype=np.int64)
     np.cumsum(kept, out=new_off[1:])
     _csr_join(off, nbr, ends, new_off, nt)
@@ -1035,12 +1059,24 @@ class NeighbourLists:
     @classmethod
     @timed("neighbours")
     def build(cls, domain: Domain, positions: np.ndarray, radius: np.ndarray,
-              cells: CellOrder | None = None) -> NeighbourLists:
+              cells: CellOrder | None = None, *, fill: str | None = None,
+              region_margin: float | None = None) -> NeighbourLists:
         """The lists of the pairs with ``r < max(R_s, R_t)`` for ``(N, d)`` positions (slots;
-        ``cells`` as for :func:`neighbour_lists`)."""
+        ``cells`` as for :func:`neighbour_lists`).
+
+        Where the positions are in cell order (written in one pass, each thread into its own
+        region of the lists), ``fill`` names how the lists are written (:data:`FILLS`;
+        ``None``: the fastest this CPU has, :data:`_FILL`) and ``region_margin`` sizes each
+        thread's region over the neighbours expected from a sample (``None``:
+        :data:`_REGION_MARGIN`; a small one makes regions run short and grow). Either way the
+        lists are the same, bit for bit: they are there to compare the fills, measure them and
+        test the regions' growth."""
+        margin = _REGION_MARGIN if region_margin is None else float(region_margin)
+        if not (np.isfinite(margin) and margin > 0.0):
+            raise ValueError(f"region_margin must be positive and finite, got {region_margin!r}")
         pos = np.ascontiguousarray(positions, dtype=np.float64)
         n, d = pos.shape
-        off, nbr, wrap = _lists(domain, pos, radius, cells)
+        off, nbr, wrap = _lists(domain, pos, radius, cells, _way(fill, _FILL, "fill"), margin)
         pos3 = np.zeros((n, 3))
         pos3[:, :d] = pos
         length = np.zeros(3)
@@ -1056,10 +1092,11 @@ class NeighbourLists:
         return self.off, self.nbr, self.pos, self.length, self.inv_length, self.wrap
 
     @timed("neighbours")
-    def compact(self, domain: Domain, radius: np.ndarray) -> None:
-        """Keep the neighbours within ``max(R_s, R_t)``."""
+    def compact(self, domain: Domain, radius: np.ndarray, *, keep: str | None = None) -> None:
+        """Keep the neighbours within ``max(R_s, R_t)`` (``keep``: how, as for
+        :func:`compact_csr`)."""
         self.off, nbr = compact_csr(self.off, self.nbr, self.pos, self.length, self.inv_length,
-                                    radius)
+                                    radius, keep)
         self.nbr = None
         m = int(self.off[-1])
         try:  # shrink in place (the memory of the tail goes back) when nothing else refers to it
