@@ -60,62 +60,63 @@ class _FakeC:
         return 1
 
 
-def _fresh_pin(monkeypatch, env: dict[str, str] | None = None) -> tuple[_FakeC, _FakeC]:
-    """A process where nothing is pinned or managed yet, with a recording ``mallopt`` and
-    ``malloc_trim`` (returned), and none of glibc's threshold settings in the environment but
-    ``env``; the settings are off again after the test."""
-    for v in memory._USER_SETTINGS + ("GLIBC_TUNABLES",):
-        monkeypatch.delenv(v, raising=False)
-    for name, value in (env or {}).items():
-        monkeypatch.setenv(name, value)
+def _fresh_pin(env: dict[str, str] | None = None) -> tuple[memory.ProcessHeap, _FakeC, _FakeC]:
+    """A heap where nothing is pinned or managed yet (a :class:`memory.ProcessHeap`, not the
+    process's own), with a recording ``mallopt`` and ``malloc_trim`` (returned), and none of
+    glibc's threshold settings in its environment but ``env``."""
     mallopt, trim = _FakeC(), _FakeC()
-    monkeypatch.setattr(memory, "_mallopt", mallopt)
-    monkeypatch.setattr(memory, "_malloc_trim", trim)
-    monkeypatch.setattr(memory, "_pinned", None)
-    monkeypatch.setattr(memory, "_managed", False)
-    return mallopt, trim
+    return memory.ProcessHeap(mallopt, trim, environ=dict(env or {})), mallopt, trim
 
 
-def test_allocator_settings_are_off_by_default(monkeypatch):
+def test_allocator_settings_are_off_by_default():
     """Until manage_process_heap is called, release_free_memory neither pins the thresholds
     nor trims the heap, for small and large systems alike."""
-    mallopt, trim = _fresh_pin(monkeypatch)
-    memory.release_free_memory(10)
-    memory.release_free_memory(memory.TRIM_ABOVE)
+    heap, mallopt, trim = _fresh_pin()
+    heap.release_free_memory(10)
+    heap.release_free_memory(memory.TRIM_ABOVE)
     assert mallopt.calls == [] and trim.calls == []
+    assert heap.pinned is None and heap.managed is False
 
 
-def test_heap_thresholds_are_pinned_once_at_glibc_maxima(monkeypatch):
+def test_heap_thresholds_are_pinned_once_at_glibc_maxima():
     """manage_process_heap sets the mmap threshold to 32 MiB and the trim threshold to 64 MiB
     (glibc's dynamic maxima) at once, and never again; release_free_memory then trims from
     TRIM_ABOVE particles, and stops when turned off (the thresholds stay pinned)."""
-    mallopt, trim = _fresh_pin(monkeypatch)
-    assert memory.manage_process_heap() is True
+    heap, mallopt, trim = _fresh_pin()
+    assert heap.manage() is True
     assert mallopt.calls == [(memory._M_MMAP_THRESHOLD, 32 << 20),
                              (memory._M_TRIM_THRESHOLD, 64 << 20)]
-    memory.release_free_memory(10)
+    heap.release_free_memory(10)
     assert trim.calls == []
-    memory.release_free_memory(memory.TRIM_ABOVE)
+    heap.release_free_memory(memory.TRIM_ABOVE)
     assert trim.calls == [(0,)]
-    assert memory.manage_process_heap() is True and memory.pin_heap_thresholds() is True
+    assert heap.manage() is True and heap.pin_thresholds() is True
     assert len(mallopt.calls) == 2
-    assert memory.manage_process_heap(False) is True  # (pinned for good)
-    memory.release_free_memory(memory.TRIM_ABOVE)
+    assert heap.manage(False) is True  # (pinned for good)
+    heap.release_free_memory(memory.TRIM_ABOVE)
     assert len(trim.calls) == 1 and len(mallopt.calls) == 2
 
 
-def test_heap_thresholds_set_by_the_user_are_left_alone(monkeypatch):
+def test_heap_thresholds_set_by_the_user_are_left_alone():
     """Any of glibc's threshold settings in the environment (or no mallopt at all) leaves the
     thresholds as they are, with the settings turned on."""
     settings = [(v, "1048576") for v in memory._USER_SETTINGS]
     settings += [("GLIBC_TUNABLES", f"glibc.malloc.{k}=1048576")
                  for k in ("mmap_threshold", "trim_threshold", "top_pad")]
     for name, value in settings:
-        mallopt, _ = _fresh_pin(monkeypatch, {name: value})
-        assert memory.manage_process_heap() is False and mallopt.calls == [], name
+        heap, mallopt, _ = _fresh_pin({name: value})
+        assert heap.manage() is False and mallopt.calls == [], name
     # other tunables do not count as threshold settings
-    mallopt, _ = _fresh_pin(monkeypatch, {"GLIBC_TUNABLES": "glibc.malloc.arena_max=2"})
-    assert memory.manage_process_heap() is True and len(mallopt.calls) == 2
-    _fresh_pin(monkeypatch)
-    monkeypatch.setattr(memory, "_mallopt", None)
-    assert memory.manage_process_heap() is False
+    heap, mallopt, _ = _fresh_pin({"GLIBC_TUNABLES": "glibc.malloc.arena_max=2"})
+    assert heap.manage() is True and len(mallopt.calls) == 2
+    assert memory.ProcessHeap(None, _FakeC(), environ={}).manage() is False
+
+
+def test_the_process_heap_reads_the_process_environment(monkeypatch):
+    """A heap without an ``environ`` of its own (the process's, :data:`memory.PROCESS_HEAP`)
+    looks the user's settings up in ``os.environ`` when it pins."""
+    mallopt = _FakeC()
+    heap = memory.ProcessHeap(mallopt, _FakeC())
+    monkeypatch.setenv("MALLOC_TOP_PAD_", "0")
+    assert heap.manage() is False and mallopt.calls == []
+    assert memory.PROCESS_HEAP.environ is None

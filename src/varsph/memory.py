@@ -30,6 +30,7 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -74,10 +75,56 @@ _SETTINGS = ("mmap_threshold", "trim_threshold", "top_pad")
 """glibc's malloc settings that, set by the user, leave the thresholds to them: tunables
 ``glibc.malloc.<name>`` (``GLIBC_TUNABLES``), environment variables ``MALLOC_<NAME>_``."""
 _USER_SETTINGS = tuple(f"MALLOC_{k.upper()}_" for k in _SETTINGS)
-_pinned: bool | None = None
-"""Outcome of :func:`pin_heap_thresholds` (``None``: not tried yet)."""
-_managed = False
-"""Whether :func:`manage_process_heap` has turned the process-wide settings on."""
+
+
+class ProcessHeap:
+    """The C allocator's process-wide settings that varsph may change: the pinned thresholds
+    and the trims (the module's :func:`pin_heap_thresholds`, :func:`manage_process_heap` and
+    :func:`release_free_memory` act on :data:`PROCESS_HEAP`, this process's own).
+
+    ``mallopt`` and ``malloc_trim`` are the C library's functions of those names (``None``: it
+    has none: not glibc); ``environ`` is where the user's threshold settings are looked up
+    (``None``: :data:`os.environ` at the time of the pinning). Another instance, with a
+    recording stand-in for the C functions or another environment, runs the same logic without
+    touching the process's allocator (for tests, or a C library loaded otherwise).
+    """
+
+    def __init__(self, mallopt: Callable[[int, int], int] | None,
+                 malloc_trim: Callable[[int], int] | None,
+                 environ: Mapping[str, str] | None = None) -> None:
+        self.mallopt = mallopt
+        self.malloc_trim = malloc_trim
+        self.environ = environ
+        self.pinned: bool | None = None
+        """Outcome of :meth:`pin_thresholds` (``None``: not tried yet)."""
+        self.managed = False
+        """Whether :meth:`manage` has turned the process-wide settings on."""
+
+    def pin_thresholds(self) -> bool:
+        """:func:`pin_heap_thresholds` of this heap."""
+        if self.pinned is None:
+            env = os.environ if self.environ is None else self.environ
+            tunables = env.get("GLIBC_TUNABLES", "")
+            user = (any(v in env for v in _USER_SETTINGS)
+                    or any(f"glibc.malloc.{k}" in tunables for k in _SETTINGS))
+            self.pinned = (self.mallopt is not None and not user
+                           and bool(self.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD))
+                           and bool(self.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)))
+        return self.pinned
+
+    def manage(self, enabled: bool = True) -> bool:
+        """:func:`manage_process_heap` of this heap."""
+        self.managed = bool(enabled)
+        return self.pin_thresholds() if self.managed else bool(self.pinned)
+
+    def release_free_memory(self, n_particles: int) -> None:
+        """:func:`release_free_memory` of this heap."""
+        if self.managed and self.malloc_trim is not None and n_particles >= TRIM_ABOVE:
+            self.malloc_trim(0)
+
+
+PROCESS_HEAP = ProcessHeap(_mallopt, _malloc_trim)
+"""This process's C heap (glibc's ``mallopt`` and ``malloc_trim``, where it has them)."""
 
 
 def pin_heap_thresholds() -> bool:
@@ -90,15 +137,7 @@ def pin_heap_thresholds() -> bool:
     ``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_TOP_PAD_``, or ``GLIBC_TUNABLES`` naming
     ``glibc.malloc``'s ``mmap_threshold``, ``trim_threshold`` or ``top_pad``) and on other C
     libraries. Returns whether the thresholds are pinned."""
-    global _pinned
-    if _pinned is None:
-        tunables = os.environ.get("GLIBC_TUNABLES", "")
-        user = (any(v in os.environ for v in _USER_SETTINGS)
-                or any(f"glibc.malloc.{k}" in tunables for k in _SETTINGS))
-        _pinned = (_mallopt is not None and not user
-                   and bool(_mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD))
-                   and bool(_mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)))
-    return _pinned
+    return PROCESS_HEAP.pin_thresholds()
 
 
 def manage_process_heap(enabled: bool = True) -> bool:
@@ -112,17 +151,14 @@ def manage_process_heap(enabled: bool = True) -> bool:
     thresholds already pinned stay so (glibc has no way back to its dynamic rule). The
     ``varsph`` command and the benchmarks turn it on. Returns whether the thresholds are pinned.
     """
-    global _managed
-    _managed = bool(enabled)
-    return pin_heap_thresholds() if _managed else bool(_pinned)
+    return PROCESS_HEAP.manage(enabled)
 
 
 def release_free_memory(n_particles: int) -> None:
     """Return the C heap's free pages to the OS (glibc's ``malloc_trim``), where
     :func:`manage_process_heap` has turned that on; a no-op otherwise, on other C libraries and
     for systems of fewer than :data:`TRIM_ABOVE` particles. Changes no data."""
-    if _managed and _malloc_trim is not None and n_particles >= TRIM_ABOVE:
-        _malloc_trim(0)
+    PROCESS_HEAP.release_free_memory(n_particles)
 
 
 _KEPT: dict[str, np.ndarray] = {}
