@@ -32,29 +32,24 @@ def test_bench_json_schema(tmp_path, mode):
     assert r["steal_fraction"] is None or 0.0 <= r["steal_fraction"] <= 1.0
 
 
-def test_steal_fraction_from_cpu_ticks(monkeypatch, tmp_path):
+def test_steal_fraction_from_cpu_ticks(tmp_path):
     """The stolen share of the CPU time between two readings of ``/proc/stat``'s ``cpu`` line
     (the eighth number), and ``None`` where there is no reading or no tick passed."""
     from varsph import bench
 
     stat = tmp_path / "stat"
-    real_open = open
-
-    def fake_open(path, *a, **k):
-        return real_open(stat if path == "/proc/stat" else path, *a, **k)
-
-    monkeypatch.setattr("builtins.open", fake_open)
     stat.write_text("cpu  100 0 50 800 10 0 5 35 0 0\ncpu0 50 0 25 400 5 0 2 18 0 0\n")
-    before = bench._cpu_jiffies()
+    before = bench._cpu_jiffies(stat)
     assert before == (35, 1000)
     stat.write_text("cpu  160 0 70 900 10 0 5 55 0 0\n")
-    after = bench._cpu_jiffies()
+    after = bench._cpu_jiffies(stat)
     assert after == (55, 1200)
     assert bench._steal_fraction(before, after) == pytest.approx(20 / 200, rel=1e-15)
     assert bench._steal_fraction(before, before) is None
     assert bench._steal_fraction(None, after) is None
     stat.write_text("intr 1 2 3\n")
-    assert bench._cpu_jiffies() is None
+    assert bench._cpu_jiffies(stat) is None
+    assert bench._cpu_jiffies(tmp_path / "missing") is None
 
 
 def test_bench_cli(tmp_path, capsys):

@@ -45,7 +45,6 @@ from ._version import __version__
 from .memory import manage_process_heap
 from .phases import recording
 from .problems import lattice
-from .relativistic_simulation import RelativisticSimulation
 from .simulation import Simulation
 from .threads import set_threads
 
@@ -53,11 +52,12 @@ PHASES = ("neighbours", "smoothing", "force", "timestep", "other")
 """Phase names of a record's ``phases`` (seconds per step, medians over the timed steps)."""
 
 
-def _cpu_jiffies() -> tuple[int, int] | None:
+def _cpu_jiffies(stat: str | os.PathLike[str] = "/proc/stat") -> tuple[int, int] | None:
     """``(steal, total)`` CPU time of all CPUs so far, in clock ticks (Linux ``/proc/stat``:
-    user, nice, system, idle, iowait, irq, softirq, steal), or ``None``."""
+    user, nice, system, idle, iowait, irq, softirq, steal), or ``None``; ``stat``: the file
+    read (a copy of ``/proc/stat``, or another machine's)."""
     try:
-        with open("/proc/stat") as f:
+        with open(stat) as f:
             fields = f.readline().split()
         ticks = [int(v) for v in fields[1:9]]
     except (OSError, ValueError):
@@ -227,7 +227,7 @@ def bench_sr_steps(n: int, dimension: int = 2, case: str = "baryon-ideal", threa
     set_threads(int(threads))
     pos, vel, N = make_sr_box(n, dimension, seed)
     box = np.ones(dimension)
-    sr = RelativisticSimulation.from_primitives(pos, vel, np.full(N, 1.0 / N), dimension=dimension,
+    sr = Simulation.from_primitives(pos, vel, np.full(N, 1.0 / N), dimension=dimension,
                                                 K=np.ones(N) if base == "baryon" else None,
                                                 box=box, periodic=True, base=base,
                                                 dissipation=flow == "dissipative")
