@@ -17,7 +17,11 @@ import numpy as np
 
 import varsph
 from varsph.problems import lattice
-from varsph.relativistic_simulation import RelativisticSimulation
+
+try:  # (one Simulation for every regime since 0.2; the SR class of 0.1 for comparisons)
+    from varsph.relativistic_simulation import RelativisticSimulation as _SR
+except ImportError:
+    from varsph import Simulation as _SR
 from varsph.simulation import Simulation
 from varsph.threads import set_threads
 
@@ -30,7 +34,7 @@ def main(n: int, d: int, base: str, repeats: int) -> None:
     pos = np.mod(pos + rng.uniform(-0.1, 0.1, pos.shape) / side, 1.0)
     vel = rng.normal(0.0, 0.05, pos.shape)
     N = pos.shape[0]
-    sr = RelativisticSimulation.from_primitives(
+    sr = _SR.from_primitives(
         pos, vel, np.full(N, 1.0 / N), dimension=d, K=np.ones(N) if base == "baryon" else None,
         box=np.ones(d), periodic=True, base=base)
     newt = Simulation.from_arrays(pos, vel, 1.0 / N, 1.5, dimension=d, box=np.ones(d),

@@ -40,7 +40,7 @@ def formulation_checks(d: int, ref: str) -> dict[str, float]:
     sim = random_set(d, ref, n=150)
     r = sim.rates()
     s = sim.state
-    F = s.masses[:, None] * r.acceleration
+    F = s.amounts[:, None] * r.acceleration
     out = {"T3 sum F": np.linalg.norm(F.sum(0)) / np.sqrt((F**2).sum(1)).sum()}
     if d == 2:
         tau = s.positions[:, 0] * F[:, 1] - s.positions[:, 1] * F[:, 0]
@@ -48,8 +48,8 @@ def formulation_checks(d: int, ref: str) -> dict[str, float]:
     elif d == 3:
         tau = np.cross(s.positions, F)
         out["T3 sum rxF"] = np.linalg.norm(tau.sum(0)) / np.sqrt((tau**2).sum(1)).sum()
-    kin = s.masses * np.sum(s.velocities * r.acceleration, axis=1)
-    th = s.masses * r.du_dt
+    kin = s.amounts * np.sum(s.momenta * r.acceleration, axis=1)
+    th = s.amounts * r.du_dt
     out["T5 dE/dt"] = abs(kin.sum() + th.sum()) / (np.abs(kin).sum() + np.abs(th).sum())
     sm = r.smoothing
     out["T6 H residual"] = constraint_residual(sm.H, sm.n_tilde, r.z, sim.formulation.eta, d).max()
@@ -57,7 +57,7 @@ def formulation_checks(d: int, ref: str) -> dict[str, float]:
     sim = random_set(d, ref, n={1: 40, 2: 60, 3: 80}[d], h_tolerance=1e-14)
     r = sim.rates()
     s = sim.state
-    F = s.masses[:, None] * r.acceleration
+    F = s.amounts[:, None] * r.acceleration
     worst = 0.0
     for a in range(0, len(F), max(1, len(F) // 6)):
         for k in range(d):
@@ -66,7 +66,7 @@ def formulation_checks(d: int, ref: str) -> dict[str, float]:
             for sgn in (1, -1):
                 p = s.positions.copy()
                 p[a, k] += sgn * h
-                U.append(sim.formulation.internal_energy_total(sim.domain, p, s.masses, r.x, r.z,
+                U.append(sim.formulation.internal_energy_total(sim.domain, p, s.amounts, r.x, r.z,
                                                                r.entropy, r.smoothing_length))
             worst = max(worst, abs(-(U[0] - U[1]) / (2 * h) - F[a, k]) / np.linalg.norm(F[a]))
     out["T4 FD (var H)"] = worst

@@ -61,7 +61,7 @@ def random_set(dimension: int, reference: str, n: int = 60, seed: int = 3, **kw)
                                                    reference=reference)
     if kw:
         s = sim.state
-        return varsph.Simulation.from_arrays(s.positions, s.velocities, s.masses,
+        return varsph.Simulation.from_arrays(s.positions, s.momenta, s.amounts,
                                              sim.internal_energy, dimension=dimension,
                                              reference=reference, **kw)
     return sim
@@ -88,17 +88,17 @@ def reversal_error(d: int, reference: str, steps: int = 100) -> tuple[float, flo
     sim = random_set(d, reference, n=100)
     sim.dt = 0.5 * sim.timestep()
     x0 = sim.state.positions.copy()
-    v0 = sim.state.velocities.copy()
+    v0 = sim.state.momenta.copy()
     for _ in range(steps):
         sim.step()
-    sim.state.velocities *= -1.0
+    sim.state.momenta *= -1.0
     sim.invalidate()
     for _ in range(steps):
         sim.step()
     size = np.ptp(x0, axis=0).max()
     x0, v0 = x0[sim.ids], v0[sim.ids]  # (by particle id: the steps may have changed the order)
     return (float(np.abs(sim.state.positions - x0).max() / size),
-            float(np.abs(sim.state.velocities + v0).max() / np.abs(v0).max()))
+            float(np.abs(sim.state.momenta + v0).max() / np.abs(v0).max()))
 
 
 def two_particle_pair(rng, d: int) -> tuple[np.ndarray, np.ndarray]:

@@ -93,7 +93,7 @@ def test_unconverged_smoothing_length_raises():
     sim = varsph.problems.get("random_blob").build(n=50)
     s = sim.state
     with pytest.raises(ConvergenceError, match="smoothing length of particle"):
-        solve_smoothing_length(sim.domain, s.positions, s.masses, s.masses,
+        solve_smoothing_length(sim.domain, s.positions, s.amounts, s.amounts,
                                s.smoothing_length * 3.0, 0, 2.4, tol=1e-10, max_iter=1)
 
 
@@ -152,7 +152,7 @@ def test_failed_step_leaves_the_state_unchanged():
     before = sim.state.copy()
     with pytest.raises(StateError, match="became"):
         sim.step(dt=10.0)  # absurdly large: the predicted thermal state goes negative
-    for name in ("positions", "velocities", "thermal", "smoothing_length", "alpha"):
+    for name in ("positions", "momenta", "thermal", "smoothing_length", "alpha"):
         assert np.array_equal(getattr(sim.state, name), getattr(before, name))
     assert sim.state.time == before.time and sim.state.step == before.step
     sim.step()  # and the run can go on
@@ -193,7 +193,7 @@ def test_keeping_the_cell_order_changes_indices_not_results():
     assert np.array_equal(b.ids, np.arange(n))
     assert not np.array_equal(a.ids, np.arange(n))
     assert np.array_equal(np.sort(a.ids), np.arange(n))
-    for name in ("positions", "velocities", "masses", "thermal", "smoothing_length", "alpha"):
+    for name in ("positions", "momenta", "amounts", "thermal", "smoothing_length", "alpha"):
         assert np.array_equal(getattr(a.state, name), getattr(b.state, name)[a.ids]), name
     ra, rb = a.rates(), b.rates()
     for name in ("acceleration", "du_dt", "density", "pressure", "internal_energy",

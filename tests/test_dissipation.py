@@ -28,14 +28,14 @@ def test_T14_conservation_and_positive_heating(reference, d):
     sim = _blob(d, reference)
     r = sim.rates()
     s = sim.state
-    F = s.masses[:, None] * r.acceleration
+    F = s.amounts[:, None] * r.acceleration
     assert np.linalg.norm(F.sum(axis=0)) <= 1e-13 * np.sqrt((F**2).sum(axis=1)).sum()
     tau = np.cross(s.positions, F) if d == 3 else s.positions[:, 0] * F[:, 1] - s.positions[:, 1] * F[:, 0]
     assert np.linalg.norm(np.sum(tau, axis=0)) <= 1e-13 * np.abs(tau).sum()
-    kin = s.masses * np.sum(s.velocities * r.acceleration, axis=1)
-    th = s.masses * r.du_dt
+    kin = s.amounts * np.sum(s.momenta * r.acceleration, axis=1)
+    th = s.amounts * r.du_dt
     assert abs(kin.sum() + th.sum()) <= 1e-13 * (np.abs(kin).sum() + np.abs(th).sum())
-    cond = s.masses * r.conduction
+    cond = s.amounts * r.conduction
     assert abs(cond.sum()) <= 1e-13 * np.abs(cond).sum()
     assert r.viscous_heating.min() >= 0.0
     assert r.viscous_heating.max() > 0.0  # the test state does have approaching pairs
@@ -104,15 +104,14 @@ compile of 15-30 s) are ``slow``."""
      "dissipation, terms": [(None, "IDEAL"), ({"alpha_u": 0.0}, "VISCOUS"),
                             (True, "DISSIPATIVE")]},
     lambda **case: _variant(**case) in _COMPILED_BY_OTHER_TESTS))
-def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms, fixed_h,
-                                                 reference, uniform):
+def test_force_pass_variants_equal_the_full_term(dissipation, terms, fixed_h, reference,
+                                                 uniform):
     """The force pass compiled without the dissipation terms that are off (no dissipation; no
     conduction) and with the flags that read the masses for the weights (mass reference), 0
     for psi (fixed H), and the particle's own H and alpha for the neighbour's (the same for
     all: a uniform fixed H; no switch) gives the rates of the full, unflagged term, whose
     left-out parts are exact zeros (and whose table columns that a variant does not read are
     left unwritten for it)."""
-    from varsph import dissipation as pair_terms
     from varsph import newtonian
 
     base = _blob(3, reference)
@@ -120,23 +119,19 @@ def test_force_pass_variants_equal_the_full_term(monkeypatch, dissipation, terms
     H = np.full(s.n, s.smoothing_length.mean())
     if not uniform:
         H *= np.random.default_rng(1).uniform(0.9, 1.1, s.n)
-    sim = varsph.Simulation.from_arrays(s.positions, s.velocities, s.masses, base.internal_energy,
+    sim = varsph.Simulation.from_arrays(s.positions, s.momenta, s.amounts, base.internal_energy,
                                         dimension=3, dissipation=dissipation, reference=reference,
                                         fixed_h=fixed_h, smoothing_length=H if fixed_h else None)
     if dissipation is not None:
         sim.state.alpha = np.full(s.n, 0.7) if uniform else s.alpha
     fast = sim.rates()
-    chosen = []
-    options = newtonian._force_options
-
-    def always_full(*args):  # (the full term, and a table with every column written)
-        chosen.append(options(*args))
-        return pair_terms.DISSIPATIVE
-
-    monkeypatch.setattr(newtonian, "_force_options", always_full)
+    # the variant the state's evaluation ran (the columns its table wrote)
+    chosen = newtonian._force_options(sim.formulation.dissipation, fast.x, fast.z,
+                                      sim.state.amounts, fast.smoothing, sim.state.alpha)
+    assert chosen == _variant(uniform, reference, fixed_h, dissipation, terms)
+    sim.formulation.full_force_table = True  # (the full term, every column written)
     sim.invalidate()
     ref = sim.rates()
-    assert chosen == [_variant(uniform, reference, fixed_h, dissipation, terms)]
     scale = np.abs(ref.acceleration).max()
     assert np.abs(fast.acceleration - ref.acceleration).max() < 1e-13 * scale
     assert np.abs(fast.du_dt - ref.du_dt).max() < 1e-13 * np.abs(ref.du_dt).max()

@@ -18,7 +18,7 @@ DIMS = [1, 2, 3]
 
 def forces(sim):
     r = sim.rates()
-    return sim.state.masses[:, None] * r.acceleration, r
+    return sim.state.amounts[:, None] * r.acceleration, r
 
 
 @pytest.mark.parametrize("reference", REFERENCES)
@@ -43,8 +43,8 @@ def test_T5_continuous_time_energy_rate(reference, d):
     sim = random_set(d, reference, n=150)
     r = sim.rates()
     s = sim.state
-    kin = s.masses * np.sum(s.velocities * r.acceleration, axis=1)
-    th = s.masses * r.du_dt
+    kin = s.amounts * np.sum(s.momenta * r.acceleration, axis=1)
+    th = s.amounts * r.du_dt
     assert abs(kin.sum() + th.sum()) <= 1e-13 * (np.abs(kin).sum() + np.abs(th).sum())
 
 
@@ -80,7 +80,7 @@ def test_T4_force_is_minus_gradient_of_hamiltonian(reference, d, fixed_h):
     H = r.smoothing_length
 
     def U(pos):
-        return form.internal_energy_total(sim.domain, pos, s.masses, r.x, r.z, r.entropy, H)
+        return form.internal_energy_total(sim.domain, pos, s.amounts, r.x, r.z, r.entropy, H)
 
     rng = np.random.default_rng(5)
     worst = 0.0
@@ -149,13 +149,13 @@ def test_step_rates_do_not_depend_on_the_thread_count():
     try:
         for t in (1, 2):
             set_threads(t)
-            r = sim.formulation.evaluate(sim.domain, sim.state.positions, sim.state.velocities,
-                                         sim.state.masses, sim.state.thermal,
+            r = sim.formulation.evaluate(sim.domain, sim.state.positions, sim.state.momenta,
+                                         sim.state.amounts, sim.state.thermal,
                                          sim.state.smoothing_length, alpha=sim.state.alpha)
             out.append((r.smoothing.lists.off, r.smoothing.lists.nbr, r.acceleration, r.du_dt,
                         r.density, r.smoothing_length,
                         sim.formulation.signal_speed(sim.domain, sim.state.positions,
-                                                     sim.state.velocities, r)))
+                                                     sim.state.momenta, r)))
     finally:
         set_threads(old)
     (off1, nbr1, *rates1), (off2, nbr2, *rates2) = out
@@ -174,10 +174,10 @@ def test_signal_speed_equals_pairwise_maximum_and_keeps_nan():
 
     sim = problems.get("kelvin_helmholtz").build(n=16)
     st = sim.state
-    r = sim.formulation.evaluate(sim.domain, st.positions, st.velocities, st.masses, st.thermal,
+    r = sim.formulation.evaluate(sim.domain, st.positions, st.momenta, st.amounts, st.thermal,
                                  st.smoothing_length, alpha=st.alpha)
-    got = sim.formulation.signal_speed(sim.domain, st.positions, st.velocities, r)
-    H, c, v = r.smoothing_length, r.sound_speed, st.velocities
+    got = sim.formulation.signal_speed(sim.domain, st.positions, st.momenta, r)
+    H, c, v = r.smoothing_length, r.sound_speed, st.momenta
     pairs = np.array(sorted(brute_force_pairs(sim.domain, st.positions, H)))
     i, j = pairs[:, 0], pairs[:, 1]
     dx = sim.domain.displacement(st.positions[i], st.positions[j])
@@ -274,9 +274,9 @@ def test_search_lists_kept_give_the_rates_of_compacted_lists(reference, d):
     out = {}
     for above in (10**9, 0):  # (kept; compacted)
         with smoothing.compacting_above(above):
-            r = sim.formulation.evaluate(sim.domain, s.positions, s.velocities, s.masses,
+            r = sim.formulation.evaluate(sim.domain, s.positions, s.momenta, s.amounts,
                                          s.thermal, s.smoothing_length, alpha=s.alpha)
-            sig = sim.formulation.signal_speed(sim.domain, s.positions, s.velocities, r)
+            sig = sim.formulation.signal_speed(sim.domain, s.positions, s.momenta, r)
         out[above] = (r, sig)
     (wide, sig_w), (exact, sig_e) = out[10**9], out[0]
     assert wide.smoothing.lists_wider and not exact.smoothing.lists_wider
@@ -309,7 +309,7 @@ def test_h_solve_sums_are_those_at_the_returned_H(reference, d, guess):
 
     sim = random_set(d, reference, n=300)
     s, f = sim.state, sim.formulation
-    x, z = f.weights(s.masses, s.thermal, sim.internal_energy)
+    x, z = f.reference.weights(s.amounts, s.thermal, sim.internal_energy, f.gamma)
     H0 = f.smooth(sim.domain, s.positions, x, z, s.smoothing_length).H
     rng = np.random.default_rng(5)
     start = H0 * (1.0 + 1e-4 * rng.uniform(-1.0, 1.0, H0.size)) if guess == "perturbed" else H0

@@ -206,3 +206,34 @@ def test_descriptions_read_back():
     bad["metric"]["parameters"] = {"speed": 1.0}
     with pytest.raises(ConfigError, match="bad parameters of the 'milne' geometry"):
         geometry_from_dict(bad)
+
+
+def test_the_engine_evaluates_in_the_frame_and_cartesian_formulations_refuse_metrics():
+    """`engine.evaluate` runs the passes in the geometry's frame: a formulation evaluated in a
+    constant-scale geometry gives the rates of the plain domain of the scaled box at the
+    scaled positions (the same numbers in the same code: to rounding). The Newtonian and SR
+    formulations have no metric terms, so a run of theirs refuses a metric geometry."""
+    from varsph import Simulation
+    from varsph.engine import evaluate
+    from varsph.newtonian import NewtonianFormulation
+    from varsph.state import State
+
+    box = np.array([1.0, 4.0])
+    scales = np.array([2.0, 0.5])
+    geo = MetricDomain(2, box=box, periodic=True, scale_factors=(2.0, 0.5), volume_factor=1.0)
+    pos = _lattice(16, box, seed=2)
+    n = pos.shape[0]
+    rng = np.random.default_rng(3)
+    vel = rng.normal(0.0, 0.1, (n, 2))
+    m = np.full(n, 1.0 / n)
+    u = rng.uniform(1.0, 1.5, n)
+    H = np.full(n, ETA * 2.0 / np.sqrt(n))
+    form = NewtonianFormulation(dimension=2)
+    a = evaluate(form, geo, State(pos, vel, m, u, H), 0.3)
+    b = evaluate(form, Domain(2, box=box * scales, periodic=True),
+                 State(pos * scales, vel, m, u, H), 0.3)
+    for name in ("acceleration", "du_dt", "density", "smoothing_length"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-13,
+                                   atol=1e-13 * np.abs(getattr(b, name)).max())
+    with pytest.raises(ConfigError, match="newtonian formulation runs in Cartesian geometry"):
+        Simulation(geo, form, State(pos, vel, m, u, H))

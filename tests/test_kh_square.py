@@ -51,9 +51,9 @@ def test_square_initial_conditions(reference):
     sim = SQUARE.build(n=n, reference=reference)
     s = sim.state
     assert s.n == 3 * n * n // 4 + n * n  # outside lattice minus the hole, inside at spacing 1/(2n)
-    assert np.allclose(s.masses, s.masses[0], rtol=0, atol=0)
-    assert abs(s.masses.sum() - (0.75 * 1.0 + 0.25 * 4.0)) < 1e-12
-    assert np.all(s.velocities == 0.0)
+    assert np.allclose(s.amounts, s.amounts[0], rtol=0, atol=0)
+    assert abs(s.amounts.sum() - (0.75 * 1.0 + 0.25 * 4.0)) < 1e-12
+    assert np.all(s.momenta == 0.0)
     b = sq.blip(sim)
     assert b["speed_max"] == 0.0
     # away from the contact (further than the support radius H ~ 2.4/n) the pressure is P0
@@ -78,7 +78,7 @@ def test_square_initial_blip_by_reference():
 def test_square_advected_blip_is_relative_to_the_advection():
     sim = SQUARE.build(n=32, velocity=1.0, velocity_y=0.5)
     assert sq.blip(sim)["speed_max"] == 0.0
-    assert np.allclose(sim.state.velocities, [1.0, 0.5])
+    assert np.allclose(sim.state.momenta, [1.0, 0.5])
 
 
 # ---------------------------------------------------------------------------- square: short runs
@@ -138,10 +138,10 @@ def test_kh_initial_conditions(reference):
     sim = KH.build(n=n, reference=reference)
     s = sim.state
     y = s.positions[:, 1]
-    assert np.allclose(s.masses, s.masses[0], rtol=0, atol=0)
-    assert abs(s.masses.sum() - 1.5) < 1e-12  # = int_0^1 rho dy by construction
-    assert np.array_equal(s.velocities[:, 0], kh.velocity_profile(y))
-    assert np.allclose(s.velocities[:, 1], 0.01 * np.sin(4 * np.pi * s.positions[:, 0]), atol=1e-15)
+    assert np.allclose(s.amounts, s.amounts[0], rtol=0, atol=0)
+    assert abs(s.amounts.sum() - 1.5) < 1e-12  # = int_0^1 rho dy by construction
+    assert np.array_equal(s.momenta[:, 0], kh.velocity_profile(y))
+    assert np.allclose(s.momenta[:, 1], 0.01 * np.sin(4 * np.pi * s.positions[:, 0]), atol=1e-15)
     r = sim.rates()
     # number density follows the smoothed profile (measured max deviation 2.8 % at n = 32,
     # all at the barely resolved interfaces: L = 0.025 < 1/n)
@@ -189,7 +189,7 @@ def test_growth_time_fit():
 
 def test_kh_hexagonal_lattice_option():
     sim = KH.build(n=32, lattice="hexagonal")
-    assert abs(sim.state.masses.sum() - 1.5) < 1e-12
+    assert abs(sim.state.amounts.sum() - 1.5) < 1e-12
     assert kh.mode_amplitude(sim) == pytest.approx(0.01, rel=0.05)
     with pytest.raises(ConfigError, match="lattice"):
         KH.build(n=32, lattice="glass")

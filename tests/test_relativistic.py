@@ -16,8 +16,9 @@ from varsph.domain import Domain
 from varsph.eos import ConformalGas, SRIdealGas
 from varsph.errors import ConfigError, StateError
 from varsph.integrators import SRLeapfrog
-from varsph.relativistic import RelativisticFormulation, SRState
+from varsph.relativistic import RelativisticFormulation
 from varsph.simulation import estimate_smoothing_length
+from varsph.state import State
 
 CASES = [("baryon", "base"), ("baryon", "entropy_weighted"), ("baryon", "energy"),
          ("entropy", "base"), ("entropy", "energy")]
@@ -59,11 +60,11 @@ def sr_random_set(d: int, base: str = "baryon", reference: str = "base", n: int 
     u *= np.sqrt(gamma_max**2 - 1.0) / np.linalg.norm(u, axis=1).max()
     v = u / np.sqrt(1.0 + np.sum(u * u, axis=1))[:, None]
     S, H = form.momentum_from_velocity(dom, pos, v, nu, K, estimate_smoothing_length(dom, pos, form.eta))
-    return form, dom, SRState(pos, S, nu, K, H)
+    return form, dom, State(pos, S, nu, K, H)
 
 
 def rates(form, dom, st):
-    return form.evaluate(dom, st.positions, st.S, st.nu, st.thermal, st.H)
+    return form.evaluate(dom, st.positions, st.momenta, st.amounts, st.thermal, st.smoothing_length)
 
 
 # ------------------------------------------------------------------------- T2, T3, T5
@@ -83,7 +84,7 @@ def two_particle_rates(d: int, rng, base: str = "baryon", dissipation=None):
     dom = Domain(d)
     S, th, H = form.initial_conditions(dom, pos, v, nu, K, H)
     alpha = None if dissipation is None else rng.uniform(0.1, 1.0, 2)
-    st = SRState(pos, S, nu, th, H, alpha=alpha)
+    st = State(pos, S, nu, th, H, alpha=alpha)
     return st, form.evaluate(dom, pos, S, nu, th, H, alpha=alpha)
 
 
@@ -101,8 +102,8 @@ def test_T2_production_pair_terms_are_opposite_to_rounding(d, base):
     worst_f = worst_e = 0.0
     for _ in range(24):
         st, r = two_particle_rates(d, rng, base)
-        F = st.nu[:, None] * r.dS_dt
-        E = st.nu * r.de_dt
+        F = st.amounts[:, None] * r.dS_dt
+        E = st.amounts * r.de_dt
         scale = np.abs(F[0]).max()
         assert scale > 0.0
         worst_f = max(worst_f, float(np.abs(F[0] + F[1]).max() / scale))
@@ -119,13 +120,13 @@ def test_T3_T5_momentum_angular_momentum_energy_rates(base, reference, d):
     form, dom, st = sr_random_set(d, base, reference, n=120)
     r = rates(form, dom, st)
     assert r.lorentz.max() > 5.0
-    F = st.nu[:, None] * r.dS_dt
+    F = st.amounts[:, None] * r.dS_dt
     assert np.linalg.norm(F.sum(axis=0)) <= 1e-13 * np.linalg.norm(F, axis=1).sum()
     x = st.positions
     tau = x[:, 0] * F[:, 1] - x[:, 1] * F[:, 0] if d == 2 else np.cross(x, F)
     tau_sum = np.linalg.norm(np.atleast_2d(tau.T).T.sum(axis=0))
     assert tau_sum <= 1e-13 * np.linalg.norm(np.atleast_2d(tau.T).T, axis=1).sum()
-    E = st.nu * r.de_dt
+    E = st.amounts * r.de_dt
     assert abs(E.sum()) <= 1e-13 * np.abs(E).sum()
     first_law = np.sum(r.v * r.dS_dt, axis=1) + r.P / r.N**2 * r.dN_dt
     assert np.max(np.abs(first_law - r.de_dt)) <= 1e-13 * np.max(np.abs(r.de_dt))
@@ -136,8 +137,8 @@ def test_T5_energy_rate_is_time_derivative_along_the_flow(base, reference, fixed
     """de_a/dt = d/dt e_a(r + t v, S + t dS/dt) per particle (central difference, rel 1e-6)."""
     form, dom, st = sr_random_set(2, base, reference, n=60, h_tolerance=1e-14, fixed_h=fixed_h)
     r = rates(form, dom, st)
-    h = 1e-6 * st.H.min()
-    e = [form.evaluate(dom, st.positions + s * h * r.v, st.S + s * h * r.dS_dt, st.nu, st.thermal,
+    h = 1e-6 * st.smoothing_length.min()
+    e = [form.evaluate(dom, st.positions + s * h * r.v, st.momenta + s * h * r.dS_dt, st.amounts, st.thermal,
                        r.smoothing_length, x=r.x).e for s in (1.0, -1.0)]
     fd = (e[0] - e[1]) / (2.0 * h)
     assert np.max(np.abs(fd - r.de_dt)) <= 1e-6 * np.max(np.abs(r.de_dt))
@@ -150,7 +151,7 @@ def t4_errors(form, dom, st, n_check=6, seed=5):
     """Worst relative errors of ``nu dS/dt`` against ``-dH/dr`` and of ``v`` against ``dH/dp``
     (central differences; ``x`` frozen, ``H`` re-solved unless fixed)."""
     r = rates(form, dom, st)
-    nu, d = st.nu, form.dimension
+    nu, d = st.amounts, form.dimension
     F = nu[:, None] * r.dS_dt
     H = r.smoothing_length
 
@@ -164,12 +165,12 @@ def t4_errors(form, dom, st, n_check=6, seed=5):
             h = 1e-5 * H[a]
             p = st.positions.copy()
             p[a, k] += h
-            up = ham(p, st.S)
+            up = ham(p, st.momenta)
             p[a, k] -= 2.0 * h
-            um = ham(p, st.S)
+            um = ham(p, st.momenta)
             err_r = max(err_r, abs(-(up - um) / (2.0 * h) - F[a, k]) / np.linalg.norm(F[a]))
-            hS = 1e-6 * max(np.linalg.norm(st.S[a]), 1.0)
-            S = st.S.copy()
+            hS = 1e-6 * max(np.linalg.norm(st.momenta[a]), 1.0)
+            S = st.momenta.copy()
             S[a, k] += hS
             up = ham(st.positions, S)
             S[a, k] -= 2.0 * hS
@@ -204,11 +205,11 @@ def test_T4_other_dimensions(d):
 def run_blob(form, dom, st, dt, steps):
     """Generalised-leapfrog run: largest |dE/E|, momentum and angular-momentum drifts."""
     lf = SRLeapfrog()
-    T0 = form.totals(dom, st.positions, st.S, st.nu, st.thermal, st.H)
+    T0 = form.totals(dom, st.positions, st.momenta, st.amounts, st.thermal, st.smoothing_length)
     dE = dp = dL = 0.0
     for _ in range(steps):
         lf.step(form, dom, st, dt)
-        T = form.totals(dom, st.positions, st.S, st.nu, st.thermal, st.H)
+        T = form.totals(dom, st.positions, st.momenta, st.amounts, st.thermal, st.smoothing_length)
         dE = max(dE, abs(T["energy"] / T0["energy"] - 1.0))
         dp = max(dp, np.linalg.norm(T["momentum"] - T0["momentum"]) / T0["momentum_scale"])
         dL = max(dL, np.linalg.norm(T["angular_momentum"] - T0["angular_momentum"])
@@ -220,14 +221,14 @@ def run_blob(form, dom, st, dt, steps):
 def test_T7_momentum_and_angular_momentum(base, reference):
     """200 steps of an open random blob, gamma up to 10: drifts <= 1e-13 and <= 1e-12."""
     form, dom, st = sr_random_set(2, base, reference, n=100)
-    _, dp, dL = run_blob(form, dom, st, 0.1 * st.H.min(), 200)
+    _, dp, dL = run_blob(form, dom, st, 0.1 * st.smoothing_length.min(), 200)
     assert dp <= 1e-13
     assert dL <= 1e-12
 
 
 def test_T7_three_dimensions():
     form, dom, st = sr_random_set(3, "baryon", "base", n=100)
-    _, dp, dL = run_blob(form, dom, st, 0.1 * st.H.min(), 100)
+    _, dp, dL = run_blob(form, dom, st, 0.1 * st.smoothing_length.min(), 100)
     assert dp <= 1e-13
     assert dL <= 1e-12
 
@@ -235,7 +236,7 @@ def test_T7_three_dimensions():
 @pytest.mark.parametrize(("base", "reference"), VARIATIONAL, ids=VARIATIONAL_IDS)
 def test_T8_energy_error_scales_as_dt_squared(base, reference):
     form, dom, st = sr_random_set(2, base, reference, n=100)
-    dt = 0.08 * st.H.min()
+    dt = 0.08 * st.smoothing_length.min()
     e1 = run_blob(form, dom, st.copy(), dt, 60)[0]
     e2 = run_blob(form, dom, st.copy(), 0.5 * dt, 120)[0]
     assert 3.6 <= e1 / e2 <= 4.4
@@ -245,16 +246,16 @@ def test_T8_energy_error_scales_as_dt_squared(base, reference):
 def test_T9_time_reversibility(base, reference):
     """100 steps, flip S, 100 steps: positions back to 1e-10 of the blob size."""
     form, dom, st = sr_random_set(2, base, reference, n=100)
-    r0, S0 = st.positions.copy(), st.S.copy()
+    r0, S0 = st.positions.copy(), st.momenta.copy()
     lf = SRLeapfrog()
-    dt = 0.1 * st.H.min()
+    dt = 0.1 * st.smoothing_length.min()
     for _ in range(100):
         lf.step(form, dom, st, dt)
-    st.S = -st.S
+    st.momenta = -st.momenta
     for _ in range(100):
         lf.step(form, dom, st, dt)
     assert np.abs(st.positions - r0).max() <= 1e-10 * np.ptp(r0, axis=0).max()
-    assert np.abs(st.S + S0).max() <= 1e-10 * np.abs(S0).max()
+    assert np.abs(st.momenta + S0).max() <= 1e-10 * np.abs(S0).max()
 
 
 # ------------------------------------------------------------------------------------ T11
@@ -278,7 +279,7 @@ def sr_sound_speed(base: str, n: int = 200, amplitude: float = 1e-4, t_end: floa
         c_s = np.sqrt(G / (1.0 + G / (G - 1.0)))
     else:
         K, c_s = None, 1.0 / np.sqrt(3.0)
-    st = SRState(pos, np.zeros((n, 1)), np.full(n, dx), K, np.full(n, form.eta * dx))
+    st = State(pos, np.zeros((n, 1)), np.full(n, dx), K, np.full(n, form.eta * dx))
     lf = SRLeapfrog()
     dt = cfl * form.eta * dx
     steps = int(np.ceil(t_end / dt))
@@ -319,28 +320,28 @@ def test_bad_names_and_eos():
 
 def test_bad_states_name_the_particle():
     form, dom, st = sr_random_set(2, "baryon", "entropy_weighted", n=30)
-    v = np.zeros_like(st.S)
+    v = np.zeros_like(st.momenta)
     v[4, 0] = 1.0
     with pytest.raises(StateError, match="particle 4: speed must be < 1"):
-        form.momentum_from_velocity(dom, st.positions, v, st.nu, st.thermal, st.H)
+        form.momentum_from_velocity(dom, st.positions, v, st.amounts, st.thermal, st.smoothing_length)
     K = st.thermal.copy()
     K[7] = -1.0
     with pytest.raises(StateError, match="particle 7: entropy constant K"):
-        form.evaluate(dom, st.positions, st.S, st.nu, K, st.H)
-    nu = st.nu.copy()
+        form.evaluate(dom, st.positions, st.momenta, st.amounts, K, st.smoothing_length)
+    nu = st.amounts.copy()
     nu[2] = -0.5
     with pytest.raises(StateError, match="particle 2: nu"):
-        form.evaluate(dom, st.positions, st.S, nu, st.thermal, st.H)
-    S = st.S.copy()
+        form.evaluate(dom, st.positions, st.momenta, nu, st.thermal, st.smoothing_length)
+    S = st.momenta.copy()
     S[3, 1] = np.nan
     with pytest.raises(StateError, match="particle 3: S"):
-        form.evaluate(dom, st.positions, S, st.nu, st.thermal, st.H)
+        form.evaluate(dom, st.positions, S, st.amounts, st.thermal, st.smoothing_length)
     x = np.ones(30)
     x[5] = -1.0
     with pytest.raises(StateError, match="particle 5: lab-frame density"):
-        form.evaluate(dom, st.positions, st.S, st.nu, st.thermal, st.H, x=x)
+        form.evaluate(dom, st.positions, st.momenta, st.amounts, st.thermal, st.smoothing_length, x=x)
     with pytest.raises(ConfigError, match="needs the entropy constants"):
-        form.evaluate(dom, st.positions, st.S, st.nu, None, st.H)
+        form.evaluate(dom, st.positions, st.momenta, st.amounts, None, st.smoothing_length)
 
 
 def test_signal_speed_and_timestep():
@@ -351,7 +352,7 @@ def test_signal_speed_and_timestep():
     assert np.all(vdt <= 2.0) and np.all(vdt >= 2.0 * r.sound_speed)
     fast = int(np.argmax(r.lorentz))
     assert vdt[fast] > 1.99  # gamma = 10: lambda ~ 1 along the motion
-    dt = form.timestep(dom, st.positions, r)
+    dt = form.cfl_timestep(dom, st.positions, r)
     assert dt == pytest.approx(0.3 * np.min(r.smoothing_length / vdt))
     assert dt >= 0.15 * r.smoothing_length.min()
 
@@ -361,6 +362,6 @@ def test_T7_1000_steps():
     """SPEC §9 T7 as written: 1000 steps (about 20 s; the default run has the 200-step
     :func:`test_T7_momentum_and_angular_momentum` for every case)."""
     form, dom, st = sr_random_set(2, "baryon", "base", n=100)
-    _, dp, dL = run_blob(form, dom, st, 0.1 * st.H.min(), 1000)
+    _, dp, dL = run_blob(form, dom, st, 0.1 * st.smoothing_length.min(), 1000)
     assert dp <= 1e-13
     assert dL <= 1e-12

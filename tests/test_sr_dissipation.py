@@ -13,11 +13,13 @@ from test_relativistic import sr_random_set
 
 from varsph.dissipation import Dissipation, dissipation_pair, sr_dissipation_pair
 from varsph.domain import Domain
+from varsph.engine import evaluate
 from varsph.eos import SRIdealGas
 from varsph.errors import ConfigError
 from varsph.integrators import SRHeun, SRLeapfrog, sr_integrator
 from varsph.kernels import kernel_F
-from varsph.relativistic import RelativisticFormulation, SRState
+from varsph.relativistic import RelativisticFormulation
+from varsph.state import State
 
 NO_DISSIPATION = Dissipation(alpha_min=0.0, alpha_max=0.0, switch=False, alpha_u=0.0)
 
@@ -26,16 +28,16 @@ def energy_form_set(d: int, base: str, n: int = 80, seed: int = 3,
                     dissipation: Dissipation | None = None, **kw):
     """``sr_random_set`` in the energy form: ``(form, domain, state)``, random ``alpha``."""
     ideal, dom, st = sr_random_set(d, base, "base", n=n, seed=seed, **kw)
-    v = ideal.evaluate(dom, st.positions, st.S, st.nu, st.thermal, st.H).v
+    v = ideal.evaluate(dom, st.positions, st.momenta, st.amounts, st.thermal, st.smoothing_length).v
     diss = Dissipation() if dissipation is None else dissipation
     form = RelativisticFormulation(kernel="M4", dimension=d, base=base, dissipation=diss)
-    S, th, H = form.initial_conditions(dom, st.positions, v, st.nu, st.thermal, st.H)
-    alpha = np.random.default_rng(seed).uniform(diss.alpha_min, diss.alpha_max, st.nu.shape[0])
-    return form, dom, SRState(st.positions, S, st.nu, th, H, alpha=alpha)
+    S, th, H = form.initial_conditions(dom, st.positions, v, st.amounts, st.thermal, st.smoothing_length)
+    alpha = np.random.default_rng(seed).uniform(diss.alpha_min, diss.alpha_max, st.amounts.shape[0])
+    return form, dom, State(st.positions, S, st.amounts, th, H, alpha=alpha)
 
 
 def rates(form, dom, st):
-    return form.evaluate(dom, st.positions, st.S, st.nu, st.thermal, st.H, alpha=st.alpha)
+    return evaluate(form, dom, st)
 
 
 # ------------------------------------------------------------------- pair term, T2 / T14
@@ -55,10 +57,10 @@ def test_pair_terms_antisymmetric_and_heating_nonnegative(d):
     n_heated = 0
     for _ in range(120):
         st, r = two_particle_rates(d, rng, "baryon", Dissipation())
-        F = st.nu[:, None] * r.dS_dt
-        E = st.nu * r.de_dt
-        heat = st.nu * r.viscous_heating
-        q = st.nu * r.conduction
+        F = st.amounts[:, None] * r.dS_dt
+        E = st.amounts * r.de_dt
+        heat = st.amounts * r.viscous_heating
+        q = st.amounts * r.conduction
         f = np.abs(F[0]).max()
         assert np.abs(F[0] + F[1]).max() <= 8.0 * eps * f
         assert abs(E[0] + E[1]) <= 8.0 * eps * (f * np.abs(r.v).max() + abs(q[0]))
@@ -81,20 +83,21 @@ def test_heating_nonnegative_and_conservation_random_states(base, d):
         assert r.lorentz.max() > 9.0
         worst = min(worst, float(r.viscous_heating.min()))
         assert r.viscous_heating.max() > 0.0
-        F = st.nu[:, None] * r.dS_dt
+        F = st.amounts[:, None] * r.dS_dt
         assert np.linalg.norm(F.sum(axis=0)) <= 1e-13 * np.linalg.norm(F, axis=1).sum()
         x = st.positions
         tau = x[:, 0] * F[:, 1] - x[:, 1] * F[:, 0] if d == 2 else np.cross(x, F)
         tau = np.atleast_2d(tau.T).T
         assert np.linalg.norm(tau.sum(axis=0)) <= 1e-13 * np.linalg.norm(tau, axis=1).sum()
-        E = st.nu * r.de_dt
+        E = st.amounts * r.de_dt
         assert abs(E.sum()) <= 1e-13 * np.abs(E).sum()
-        C = st.nu * r.conduction
+        C = st.amounts * r.conduction
         assert abs(C.sum()) <= 1e-13 * np.abs(C).sum()
         assert np.array_equal(r.dthermal_dt, r.de_dt)
         # the ideal part alone (alpha = alpha_u = 0) and the viscous part by difference
         ideal = RelativisticFormulation(kernel="M4", dimension=d, base=base, dissipation=NO_DISSIPATION)
-        r0 = ideal.evaluate(dom, st.positions, st.S, st.nu, st.thermal, st.H, alpha=np.zeros(st.nu.size))
+        r0 = ideal.evaluate(dom, st.positions, st.momenta, st.amounts, st.thermal,
+                            st.smoothing_length, alpha=np.zeros(st.amounts.size))
         assert np.all(r0.viscous_heating == 0.0) and np.all(r0.conduction == 0.0)
         dS = r.dS_dt - r0.dS_dt
         de = r.de_dt - r0.de_dt - r.conduction
@@ -109,11 +112,11 @@ def test_energy_form_rates_equal_entropy_form_without_dissipation():
     for base in ("baryon", "entropy"):
         ideal, dom, st = sr_random_set(2, base, "base", n=80)
         form = RelativisticFormulation(kernel="M4", dimension=2, base=base, dissipation=NO_DISSIPATION)
-        v = ideal.evaluate(dom, st.positions, st.S, st.nu, st.thermal, st.H).v
-        S, th, H = form.initial_conditions(dom, st.positions, v, st.nu, st.thermal, st.H)
-        assert np.max(np.abs(S - st.S)) <= 1e-13 * np.max(np.abs(st.S))
-        r_s = ideal.evaluate(dom, st.positions, S, st.nu, st.thermal, H)
-        r_e = form.evaluate(dom, st.positions, S, st.nu, th, H, alpha=np.zeros(st.nu.size))
+        v = ideal.evaluate(dom, st.positions, st.momenta, st.amounts, st.thermal, st.smoothing_length).v
+        S, th, H = form.initial_conditions(dom, st.positions, v, st.amounts, st.thermal, st.smoothing_length)
+        assert np.max(np.abs(S - st.momenta)) <= 1e-13 * np.max(np.abs(st.momenta))
+        r_s = ideal.evaluate(dom, st.positions, S, st.amounts, st.thermal, H)
+        r_e = form.evaluate(dom, st.positions, S, st.amounts, th, H, alpha=np.zeros(st.amounts.size))
         assert np.max(np.abs(r_e.v - r_s.v)) <= 1e-12
         assert np.max(np.abs(r_e.P / r_s.P - 1.0)) <= 1e-9  # energy-form recovery, gamma <= 10
         assert np.max(np.abs(r_e.e_tilde - r_s.e_tilde)) <= 1e-12 * np.max(np.abs(r_s.e_tilde))
@@ -126,14 +129,14 @@ def test_energy_weight_in_the_energy_form():
     """x = nu e with the state's own e (SPEC §6.6) in the energy form: the rates conserve
     sum nu S and sum nu e exactly and heat every particle non-negatively."""
     ideal, dom, st = sr_random_set(2, "baryon", "energy", n=80)
-    v = ideal.evaluate(dom, st.positions, st.S, st.nu, st.thermal, st.H).v
+    v = ideal.evaluate(dom, st.positions, st.momenta, st.amounts, st.thermal, st.smoothing_length).v
     form = RelativisticFormulation(kernel="M4", dimension=2, reference="energy", dissipation=Dissipation())
-    S, th, H = form.initial_conditions(dom, st.positions, v, st.nu, st.thermal, st.H)
-    r = form.evaluate(dom, st.positions, S, st.nu, th, H, alpha=np.ones(st.nu.size))
-    assert np.allclose(r.x, st.nu * (1.0 + th), rtol=1e-15, atol=0.0)
-    F = st.nu[:, None] * r.dS_dt
+    S, th, H = form.initial_conditions(dom, st.positions, v, st.amounts, st.thermal, st.smoothing_length)
+    r = form.evaluate(dom, st.positions, S, st.amounts, th, H, alpha=np.ones(st.amounts.size))
+    assert np.allclose(r.x, st.amounts * (1.0 + th), rtol=1e-15, atol=0.0)
+    F = st.amounts[:, None] * r.dS_dt
     assert np.linalg.norm(F.sum(axis=0)) <= 1e-13 * np.linalg.norm(F, axis=1).sum()
-    E = st.nu * r.de_dt
+    E = st.amounts * r.de_dt
     assert abs(E.sum()) <= 1e-13 * np.abs(E).sum()
     assert r.viscous_heating.min() >= 0.0 and r.viscous_heating.max() > 0.0
 
@@ -205,8 +208,8 @@ def test_nr_limit_of_the_pair_term():
 
 
 def totals(st):
-    p = st.nu[:, None] * st.S
-    return p.sum(axis=0), float(np.linalg.norm(p, axis=1).sum()), float(np.sum(st.nu * st.thermal))
+    p = st.amounts[:, None] * st.momenta
+    return p.sum(axis=0), float(np.linalg.norm(p, axis=1).sum()), float(np.sum(st.amounts * st.thermal))
 
 
 @pytest.mark.parametrize("base", ["baryon", "entropy"])
@@ -218,7 +221,7 @@ def test_heun_conserves_momentum_and_energy(base):
     p0, p_scale, E0 = totals(st)
     heun = sr_integrator(form)
     assert isinstance(heun, SRHeun)
-    dt = 0.1 * st.H.min()
+    dt = 0.1 * st.smoothing_length.min()
     dp = dE = 0.0
     heat_min = np.inf
     for _ in range(100):
@@ -232,7 +235,8 @@ def test_heun_conserves_momentum_and_energy(base):
     assert heat_min >= 0.0
     assert st.alpha.min() >= form.dissipation.alpha_min and st.alpha.max() <= form.dissipation.alpha_max
     assert st.step == 100 and st.time == pytest.approx(100 * dt)
-    assert form.totals(dom, st.positions, st.S, st.nu, st.thermal, st.H)["energy"] == E
+    assert form.totals(dom, st.positions, st.momenta, st.amounts, st.thermal,
+                       st.smoothing_length)["energy"] == E
 
 
 def test_heun_dual_energy_conserves_and_K_never_decreases():
@@ -240,15 +244,15 @@ def test_heun_dual_energy_conserves_and_K_never_decreases():
     sum nu e_tilde to 1e-13 as without it; dK/dt >= 0 for every particle at every step, so K never
     decreases; the state's K and the form of each particle come back with the rates."""
     ideal, dom, st0 = sr_random_set(2, "baryon", "base", n=60, gamma_max=3.0)
-    v = ideal.evaluate(dom, st0.positions, st0.S, st0.nu, st0.thermal, st0.H).v
+    v = ideal.evaluate(dom, st0.positions, st0.momenta, st0.amounts, st0.thermal, st0.smoothing_length).v
     form = RelativisticFormulation(kernel="M4", dimension=2, dissipation=Dissipation(),
                                    dual_energy=0.01)
-    S, th, H = form.initial_conditions(dom, st0.positions, v, st0.nu, st0.thermal, st0.H)
-    st = SRState(st0.positions, S, st0.nu, th, H, alpha=Dissipation().initial_alpha(60),
+    S, th, H = form.initial_conditions(dom, st0.positions, v, st0.amounts, st0.thermal, st0.smoothing_length)
+    st = State(st0.positions, S, st0.amounts, th, H, alpha=Dissipation().initial_alpha(60),
                  entropy=st0.thermal.copy())
     p0, p_scale, E0 = totals(st)
     heun = sr_integrator(form)
-    dt = 0.1 * st.H.min()
+    dt = 0.1 * st.smoothing_length.min()
     dp = dE = 0.0
     forms = set()
     for _ in range(100):
@@ -262,8 +266,9 @@ def test_heun_dual_energy_conserves_and_K_never_decreases():
     assert dp <= 1e-13 and dE <= 1e-13
     assert forms == {0, 1}  # both forms in use
     assert np.any(st.entropy > st0.thermal)  # heated somewhere
-    with pytest.raises(ConfigError, match="no entropy constants K"):
-        form.evaluate(dom, st.positions, st.S, st.nu, st.thermal, st.H, alpha=st.alpha)
+    with pytest.raises(ConfigError, match="no entropy constants K"):  # (entropy not given)
+        form.evaluate(dom, st.positions, st.momenta, st.amounts, st.thermal,
+                      st.smoothing_length, alpha=st.alpha)
     with pytest.raises(ConfigError, match="dual_energy needs the energy form"):
         RelativisticFormulation(dual_energy=1e-3)
     c = st.copy()
@@ -277,9 +282,9 @@ def test_energy_form_agrees_with_entropy_form_to_dt_squared():
     dt (measured 3.74, 3.73), and Heun and leapfrog at the same dt differ by O(dt^2)."""
     ideal, dom, st0 = sr_random_set(2, "baryon", "base", n=60, gamma_max=3.0)
     form = RelativisticFormulation(kernel="M4", dimension=2, dissipation=NO_DISSIPATION)
-    v = ideal.evaluate(dom, st0.positions, st0.S, st0.nu, st0.thermal, st0.H).v
-    S, th, H = form.initial_conditions(dom, st0.positions, v, st0.nu, st0.thermal, st0.H)
-    dt0, steps = 0.1 * st0.H.min(), 10
+    v = ideal.evaluate(dom, st0.positions, st0.momenta, st0.amounts, st0.thermal, st0.smoothing_length).v
+    S, th, H = form.initial_conditions(dom, st0.positions, v, st0.amounts, st0.thermal, st0.smoothing_length)
+    dt0, steps = 0.1 * st0.smoothing_length.min(), 10
     ref = st0.copy()
     lf = SRLeapfrog()
     for _ in range(32 * steps):
@@ -287,8 +292,8 @@ def test_energy_form_agrees_with_entropy_form_to_dt_squared():
     err, diff = [], []
     for k in (1, 2, 4):
         a = st0.copy()
-        b = SRState(st0.positions.copy(), S.copy(), st0.nu, th.copy(), H.copy(),
-                    alpha=np.zeros(st0.nu.size))
+        b = State(st0.positions.copy(), S.copy(), st0.amounts, th.copy(), H.copy(),
+                    alpha=np.zeros(st0.amounts.size))
         lf, heun = SRLeapfrog(), SRHeun()
         for _ in range(steps * k):
             lf.step(ideal, dom, a, dt0 / k)
@@ -321,14 +326,14 @@ def wall_shock(n: int = 400, W0: float = 2.0, G: float = 5.0 / 3.0, u1: float = 
     nu = np.full(n, W0 * dx)  # lab-frame N1 = W0 n1
     K = np.full(n, (G - 1.0) * u1)  # P = (G - 1) n u = K n^G at n1 = 1
     S, th, H = form.initial_conditions(dom, x, v, nu, K, np.full(n, form.eta * dx))
-    st = SRState(x, S, nu, th, H, alpha=diss.initial_alpha(n))
+    st = State(x, S, nu, th, H, alpha=diss.initial_alpha(n))
     heun = sr_integrator(form)
     r = rates(form, dom, st)
     p0, _, E0 = totals(st)
     dp = dE = 0.0
     heat_min = np.inf
     while st.time < t_end * (1.0 - 1e-12):
-        dt = min(form.timestep(dom, st.positions, r, courant), t_end - st.time)
+        dt = min(form.cfl_timestep(dom, st.positions, r, courant), t_end - st.time)
         r = heun.step(form, dom, st, dt)
         p, p_scale, E = totals(st)
         dp = max(dp, float(np.abs(p - p0).max()) / p_scale)
@@ -370,9 +375,9 @@ def test_api_and_bad_input():
     assert form.thermal == "energy"
     assert form.to_dict()["dissipation"] == Dissipation().to_dict()
     with pytest.raises(ConfigError, match="no alpha"):
-        form.evaluate(dom, st.positions, st.S, st.nu, st.thermal, st.H)
+        form.evaluate(dom, st.positions, st.momenta, st.amounts, st.thermal, st.smoothing_length)
     with pytest.raises(ConfigError, match="needs the energies per base e_tilde"):
-        form.evaluate(dom, st.positions, st.S, st.nu, None, st.H, alpha=st.alpha)
+        form.evaluate(dom, st.positions, st.momenta, st.amounts, None, st.smoothing_length, alpha=st.alpha)
     with pytest.raises(ConfigError, match="SRLeapfrog integrates ideal flow"):
         SRLeapfrog().step(form, dom, st, 0.01)
     with pytest.raises(ConfigError, match="SRHeun integrates the energy form"):

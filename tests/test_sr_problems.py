@@ -32,7 +32,8 @@ def test_sr_restart_is_bit_identical(tmp_path):
     p = problems.get("sr_acoustic_wave")
     p.build(n=64).run(1.0, tmp_path / "A", snapshots=4)
     sim = varsph.Simulation.from_snapshot(tmp_path / "A" / "snapshot_0002.h5")
-    assert type(sim).__name__ == "RelativisticSimulation"
+    assert type(sim).__name__ == "Simulation"
+    assert sim.formulation.regime == "relativistic"
     sim.run(1.0, tmp_path / "B")
     a = varsph.load(tmp_path / "A" / "snapshot_0004.h5")
     b = varsph.load(tmp_path / "B" / "snapshot_0004.h5")
@@ -46,7 +47,7 @@ def test_sr_tube_initial_state_and_ideal_conservation():
     sim = problems.get("sr_shock_tube").build(n_left=400, viscosity=False, vx_left=0.5)
     f = sim.snapshot_fields()
     x = f["Coordinates"][:, 0]
-    assert np.ptp(sim.state.nu) == 0.0
+    assert np.ptp(sim.state.amounts) == 0.0
     W = 1.0 / math.sqrt(1.0 - 0.25)
     far_left = (x > 0.1) & (x < 0.4)
     # the kernel sum over a 1-D lattice with M4, eta = 2.4 differs from 1/dx by 0.17 %
@@ -90,7 +91,7 @@ def test_superluminal_state_stops_the_run(tmp_path):
     good snapshot."""
     sim = problems.get("sr_acoustic_wave").build(n=32)
     sim.run(0.05, tmp_path)
-    sim.state.S[5, 0] = np.nan  # corrupt one particle's momentum
+    sim.state.momenta[5, 0] = np.nan  # corrupt one particle's momentum
     sim.invalidate()
     with pytest.raises(StateError, match="particle 5"):
         sim.run(0.2, tmp_path)
@@ -121,7 +122,7 @@ def test_wall_shock_jump_within_2_percent(W0):
     +0.91 % (1419); 150: -0.68 %, +0.95 % (1404); 1000: -0.88 %, +1.16 % (1378); 1e4: -1.12 %,
     +1.40 % (1387); gamma / W0 = 1.0000 upstream. Without the dual-energy switch W0 >= 50 stops
     with an unrecoverable cold inflow state; without the time-step bound on the change of u
-    (``RelativisticSimulation._enthalpy_limit``) W0 >= 150 stops in the first steps with e < 1."""
+    (``RelativisticFormulation._enthalpy_limit``) W0 >= 150 stops in the first steps with e < 1."""
     sim = problems.get("sr_wall_shock").build(W0=W0)
     sim.run(sim.parameters["t_end"], snapshots=0, diagnostics_every=50)
     m = sr_shock_tube.measure_wall(sim)

@@ -14,7 +14,7 @@ from varsph.eos import ConformalGas, SRIdealGas
 from varsph.integrators import SRLeapfrog
 from varsph.kernels import Kernel
 from varsph.relativistic import RelativisticFormulation, conserved_from_primitive, recover_entropy
-from varsph.relativistic_simulation import RelativisticSimulation
+from varsph.simulation import Simulation
 from varsph.smoothing import solve_smoothing_length
 
 ETA = RelativisticFormulation(kernel="M4", dimension=2).eta
@@ -104,17 +104,49 @@ def test_leapfrog_steps_equal_with_and_without_the_shortcuts():
     pos, vel, N = bench.make_sr_box(400, 2, 5)
     runs = []
     for warm in (True, False):
-        sim = RelativisticSimulation.from_primitives(pos, vel, np.full(N, 1.0 / N), dimension=2,
+        sim = Simulation.from_primitives(pos, vel, np.full(N, 1.0 / N), dimension=2,
                                                      K=np.ones(N), box=np.ones(2), periodic=True)
         sim.integrator = SRLeapfrog(warm=warm)
         form, s = sim.formulation, sim.state
-        p0 = form.totals(sim.domain, s.positions, s.S, s.nu, s.thermal, s.H)["momentum"]
+        p0 = form.totals(sim.domain, s.positions, s.momenta, s.amounts, s.thermal,
+                         s.smoothing_length)["momentum"]
         for _ in range(5):
             sim.step(0.002)
         s = sim.state
-        p1 = form.totals(sim.domain, s.positions, s.S, s.nu, s.thermal, s.H)
+        p1 = form.totals(sim.domain, s.positions, s.momenta, s.amounts, s.thermal, s.smoothing_length)
         assert np.max(np.abs(p1["momentum"] - p0)) <= 1e-13 * p1["momentum_scale"]
-        runs.append((s.positions.copy(), s.S.copy()))
+        k = np.argsort(s.ids)  # (by particle: each run keeps its own cell order)
+        runs.append((s.positions[k], s.momenta[k]))
     (ra, Sa), (rb, Sb) = runs
+    assert np.max(np.abs(Domain(2, box=[1.0, 1.0], periodic=True).displacement(ra, rb))) <= 1e-12
+    assert np.max(np.abs(Sa - Sb)) <= 1e-12 * np.max(np.abs(Sb))
+
+
+def test_sr_runs_keep_the_cell_order_with_the_same_results():
+    """An SR run from particles in random order puts them in the cell order of the neighbour
+    search (``keep_cell_order``, as Newtonian runs do), with what its integrator carries
+    (permuted, not thrown away: the step after the reordering reuses the last step's end, so
+    it costs no more evaluations than the others), and its particles, followed by ``ids``,
+    move as in the run that keeps the order given: to 1e-12 of the scales."""
+    pos, vel, N = bench.make_sr_box(400, 2, 7)
+    shuffle = np.random.default_rng(1).permutation(N)
+    runs = {}
+    for keep in (True, False):
+        sim = Simulation.from_primitives(pos[shuffle], vel[shuffle], np.full(N, 1.0 / N),
+                                         dimension=2, K=np.ones(N), box=np.ones(2),
+                                         periodic=True)
+        sim.keep_cell_order = keep
+        form = sim.formulation
+        evals = []
+        for _ in range(4):
+            e0 = form.density_evaluations
+            sim.step(0.002)
+            evals.append(form.density_evaluations - e0)
+        s = sim.state
+        k = np.argsort(s.ids)
+        runs[keep] = (s.positions[k], s.momenta[k], s.ids.copy(), evals)
+    (ra, Sa, ids, ea), (rb, Sb, ids_given, eb) = runs[True], runs[False]
+    assert not np.array_equal(ids, ids_given)  # (reordered)
+    assert ea[1:] == eb[1:]  # (nothing forgotten at the reordering)
     assert np.max(np.abs(Domain(2, box=[1.0, 1.0], periodic=True).displacement(ra, rb))) <= 1e-12
     assert np.max(np.abs(Sa - Sb)) <= 1e-12 * np.max(np.abs(Sb))

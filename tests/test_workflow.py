@@ -215,11 +215,11 @@ def test_cli_restart_continues_and_refuses_physics_changes(tmp_path, capsys):
 class _ThirdLawBroken(varsph.newtonian.NewtonianFormulation):
     """A formulation whose forces on every other particle are weakened by 10 %: the pair
     forces no longer cancel (Newton's third law broken), so the total momentum drifts. (Through
-    the public constructor, ``Simulation(domain, formulation, state)``; no compiled pass of its
-    own.)"""
+    the public constructor, ``Simulation(domain, formulation, state)``, and the engine's
+    end-of-force hook; no compiled pass of its own.)"""
 
-    def evaluate(self, *args, **kwargs):
-        rates = super().evaluate(*args, **kwargs)
+    def end_force(self, *args, **kwargs):
+        rates = super().end_force(*args, **kwargs)
         weaken = np.ones(rates.acceleration.shape[0])
         weaken[::2] = 0.9
         rates.acceleration = rates.acceleration * weaken[:, None]
@@ -278,7 +278,7 @@ def test_failed_step_writes_last_good_snapshot(tmp_path):
 
 def test_snapshot_refuses_non_finite_data(tmp_path):
     sim = problems.get("random_blob").build(n=50)
-    sim.state.velocities[7, 0] = np.nan
+    sim.state.momenta[7, 0] = np.nan
     sim.invalidate()
     with pytest.raises(StateError, match="particle 7"):
         varsph.io.write_snapshot(tmp_path / "s.h5", sim)

@@ -6,11 +6,10 @@ The equations of motion follow from a discrete Lagrangian with a pluggable refer
 
 # This file is the top of the layering (docs/architecture.md, "Module dependencies"); the
 # version lives apart, in ``_version``, so that no module below has to import it from here.
-# Importing any module of the package runs this file first, so ``relativistic_simulation``
-# (which registers its class with ``Simulation.from_snapshot``, the reader of every regime's
-# snapshots) and ``config`` (which gives ``Simulation.config()`` the run configuration of a
-# problem built from Python) are always loaded before user code runs.
-from . import config, errors, problems, relativistic_simulation  # noqa: F401
+# Importing any module of the package runs this file first, so ``config`` (which gives
+# ``Simulation.config()`` the run configuration of a problem built from Python) is always
+# loaded before user code runs.
+from . import config, errors, problems  # noqa: F401
 from ._version import __version__
 from .io import load
 from .simulation import Simulation

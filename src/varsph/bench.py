@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from ._version import __version__
+from .engine import evaluate
 from .memory import manage_process_heap
 from .phases import recording
 from .problems import lattice
@@ -140,7 +141,7 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
         sim.sort_particles()  # (in cell order, as a run's first step puts them)
 
         def work():
-            sim._evaluate()
+            evaluate(sim.formulation, sim.domain, sim.state, sim.state.time)
     del pos, vel
     setup = {}  # (the first count: set-up and first step; the others: their first step)
     for t in threads:
@@ -164,7 +165,7 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
             phases[t].append(acc)
     steal = _steal_fraction(cpu0, _cpu_jiffies())
     rss = _peak_rss_bytes()
-    pairs = sim._rates_for_step().smoothing.n_pairs
+    pairs = sim.integrator.step_rates(sim.formulation, sim.domain, sim.state).smoothing.n_pairs
     records = []
     for t in threads:
         med = float(np.median(times[t]))

@@ -4,57 +4,67 @@ for dissipative SR runs in the energy form (:class:`SRHeun`); :func:`sr_integrat
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from .domain import Domain
-from .errors import ConfigError, ConvergenceError
+from .engine import evaluate
+from .errors import ConfigError, ConvergenceError, StateError
+from .state import State
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .newtonian import NewtonianFormulation, Rates
-    from .relativistic import RelativisticFormulation, SRRates, SRState
-    from .state import State
+    from .relativistic import RelativisticFormulation, SRRates
 
 
-class Stepped(Protocol):
-    """What :class:`Leapfrog` and :func:`cfl_timestep` use of the simulation they advance
-    (:class:`varsph.simulation.Simulation` is one). Spelled out here so that this module needs
-    nothing from the simulation module, which sits above it."""
-
-    domain: Domain
-    formulation: NewtonianFormulation
-    state: State
-
-    def _rates_for_step(self) -> Rates:
-        """The rates the step starts from (evaluated if not at hand)."""
-
-    def _evaluate(self, velocities: np.ndarray | None = None, thermal: np.ndarray | None = None,
-                  alpha: np.ndarray | None = None, smoothing=None) -> Rates:
-        """The rates at the current positions, other fields optionally overridden."""
-
-    def _set_step_rates(self, rates: Rates | None, kind: str = "exact") -> None:
-        """Store the rates the next step starts from and what they are exact for."""
-
-    def _check_thermal(self, values: np.ndarray | None = None, what: str = "") -> None:
-        """Raise :class:`~varsph.errors.StateError` on a non-positive thermal value."""
+MATCHES_ALL = frozenset({"positions", "momenta", "thermal"})
+"""What :meth:`Integrator.matches` says of rates evaluated at the state as it is."""
 
 
-def cfl_timestep(sim: Stepped, courant: float) -> float:
-    """``dt = C min_a H_a / v_dt_a``, also ``dt <= 0.25 min_a sqrt(H_a / |a_a|)`` (SPEC §8)."""
-    rates = sim._rates_for_step()
-    vdt = sim.formulation.signal_speed(sim.domain, sim.state.positions, sim.state.velocities, rates)
-    H = rates.smoothing_length
-    dt = courant * float(np.min(H / vdt))
-    a = rates.acceleration
-    amag = np.sqrt(np.einsum("ij,ij->i", a, a))
-    with np.errstate(divide="ignore"):
-        dt_acc = 0.25 * float(np.min(np.sqrt(H / amag)))
-    return min(dt, dt_acc)
+class Integrator(Protocol):
+    """What the simulation uses of an integrator (:class:`Leapfrog`, :class:`SRLeapfrog`,
+    :class:`SRHeun`): objects with ``init`` and ``step`` that take the formulation, the
+    geometry, the state and the time, and carry between steps what the next one reuses."""
+
+    name: str
+
+    def init(self, form: Any, domain: Domain, state: State, t: float | None = None) -> None:
+        """Forget what is carried: the next step starts from the state alone (a restart
+        point; also after the state's arrays were changed by hand)."""
+
+    def step(self, form: Any, domain: Domain, state: State, dt: float,
+             t: float | None = None) -> Any:
+        """Advance ``state`` in place by ``dt`` from time ``t`` (default ``state.time``)."""
+
+    def step_rates(self, form: Any, domain: Domain, state: State) -> Any:
+        """The rates the next step and its time step start from (evaluated if none are
+        carried)."""
+
+    def rates(self, form: Any, domain: Domain, state: State) -> Any:
+        """The rates of the state as it is (evaluated if those carried are not)."""
+
+    def matches(self) -> frozenset[str]:
+        """The fields of the state (``"positions"``, ``"momenta"``, ``"thermal"``) that the
+        rates of :meth:`step_rates` were evaluated at (the smoothing always matches the
+        positions); empty when none are carried."""
+
+    def carried_arrays(self) -> list[np.ndarray | None] | None:
+        """The per-particle arrays carried (permuted with the state's when the particles are
+        put in another order), or ``None``: then :meth:`init` forgets them instead."""
+
+
+def check_thermal(form: Any, state: State, values: np.ndarray, what: str = "") -> None:
+    """Raise :class:`StateError` naming the first particle with a non-positive thermal value."""
+    bad = ~np.isfinite(values) | (values <= 0.0)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise StateError(f"particle {i}: {what}{form.thermal_name} became {values[i]!r} "
+                         f"at t={state.time:.6g}; the time step may be too large")
 
 
 class Leapfrog:
-    """Kick-drift-kick leapfrog (SPEC §8).
+    """Kick-drift-kick leapfrog (SPEC §8) for the Newtonian formulation.
 
     Ideal flow in the entropy form (thermal variable ``A`` constant, no dissipation): the
     symplectic, time-reversible KDK for the separable Hamiltonian ``T(p) + U(r)``.
@@ -71,67 +81,176 @@ class Leapfrog:
 
     name = "leapfrog"
 
-    def step(self, sim: Stepped, dt: float) -> None:
-        """Advance ``sim`` by ``dt`` in place."""
+    def __init__(self) -> None:
+        self._step: Any = None
+        self._kind = "exact"
+
+    def init(self, form: Any, domain: Domain, state: State, t: float | None = None) -> None:
+        self._step = None
+        self._kind = "exact"
+
+    def _set(self, state: State, rates: Any, kind: str = "exact") -> None:
+        """Carry the rates the next step starts from. ``kind`` says what they are exact for:
+        ``"exact"`` (the state), ``"stale_momenta"`` (positions and thermal state current,
+        velocities changed since) or ``"predicted"`` (evaluated at the predicted velocities and
+        thermal state of the last step)."""
+        self._step = rates
+        self._kind = kind
+        if rates is not None:
+            state.smoothing_length = rates.smoothing_length
+
+    def step_rates(self, form: Any, domain: Domain, state: State) -> Any:
+        if self._step is None:
+            self._set(state, evaluate(form, domain, state, state.time), "exact")
+        return self._step
+
+    def rates(self, form: Any, domain: Domain, state: State) -> Any:
+        step = self.step_rates(form, domain, state)
+        if self._kind == "exact":
+            return step
+        if self._kind == "stale_momenta":
+            # Positions, H and densities still hold: redo the velocity-dependent pair pass only.
+            exact = evaluate(form, domain, state, state.time, smoothing=step.smoothing)
+            self._set(state, exact, "exact")
+            return exact
+        # after a predictor step: a full evaluation, the carried rates kept for the next step
+        return evaluate(form, domain, state, state.time)
+
+    def matches(self) -> frozenset[str]:
+        if self._step is None:
+            return frozenset()
+        return {"exact": MATCHES_ALL, "stale_momenta": frozenset({"positions", "thermal"}),
+                "predicted": frozenset({"positions"})}[self._kind]
+
+    def carried_arrays(self) -> list[np.ndarray | None] | None:
+        return [] if self._step is None else self._step.particle_arrays()
+
+    def step(self, form: Any, domain: Domain, state: State, dt: float,
+             t: float | None = None) -> Any:
+        """Advance ``state`` by ``dt`` in place; return the rates the next step starts from."""
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ConfigError(f"time step must be positive and finite, got {dt!r}")
-        form = sim.formulation
-        if form.dissipation is None and form.thermal == "entropy":
-            self._symplectic(sim, dt)
-        else:
-            self._predictor(sim, dt)
+        if self._step is not None:
+            # the step builds its own lists: free the last ones first (peak memory)
+            self._step.smoothing.release_lists(domain)
+        try:
+            if form.dissipation is None and form.thermal == "entropy":
+                self._symplectic(form, domain, state, dt)
+            else:
+                self._predictor(form, domain, state, dt)
+        except Exception:
+            self.init(form, domain, state)  # (the rates it started from were dropped)
+            raise
+        return self._step
 
     @staticmethod
-    def _drift(sim: Stepped, dt: float, velocities: np.ndarray, div_v: np.ndarray) -> None:
-        s = sim.state
-        positions = s.positions + dt * velocities
-        sim.domain.wrap(positions)
-        s.positions = positions
-        s.time += dt
-        s.step += 1
-        if not sim.formulation.fixed_h:
+    def _drift(form: Any, domain: Domain, state: State, dt: float, velocities: np.ndarray,
+               div_v: np.ndarray) -> None:
+        positions = state.positions + dt * velocities
+        domain.wrap(positions)
+        state.positions = positions
+        state.time += dt
+        state.step += 1
+        if not form.fixed_h:
             # Starting guess of the next H solve: H ~ rho^(-1/d), so d ln H / dt = div v / d.
             # (Only the guess: the solve converges to the same root, in fewer Newton steps.)
-            s.smoothing_length = s.smoothing_length * np.exp(dt * div_v / sim.domain.dimension)
+            state.smoothing_length = (state.smoothing_length
+                                      * np.exp(dt * div_v / domain.dimension))
 
-    def _symplectic(self, sim: Stepped, dt: float) -> None:
-        s = sim.state
-        r0 = sim._rates_for_step()
-        s.velocities = s.velocities + 0.5 * dt * r0.acceleration
-        self._drift(sim, dt, s.velocities, r0.div_v)
+    def _symplectic(self, form: Any, domain: Domain, state: State, dt: float) -> None:
+        r0 = self.step_rates(form, domain, state)
+        state.momenta = state.momenta + 0.5 * dt * r0.acceleration
+        self._drift(form, domain, state, dt, state.momenta, r0.div_v)
         del r0
-        sim._set_step_rates(None)
-        r1 = sim._evaluate()
-        s.velocities = s.velocities + 0.5 * dt * r1.acceleration
+        self._set(state, None)
+        r1 = evaluate(form, domain, state, state.time)
+        state.momenta = state.momenta + 0.5 * dt * r1.acceleration
         # The accelerations depend on positions only and stay valid for the next step.
-        sim._set_step_rates(r1, "stale_velocities")
+        self._set(state, r1, "stale_momenta")
 
-    def _predictor(self, sim: Stepped, dt: float) -> None:
-        s = sim.state
-        diss = sim.formulation.dissipation
-        r0 = sim._rates_for_step()
-        v_half = s.velocities + 0.5 * dt * r0.acceleration
-        v_pred = s.velocities + dt * r0.acceleration
-        th_half = s.thermal + 0.5 * dt * r0.dthermal_dt
-        th_pred = s.thermal + dt * r0.dthermal_dt
+    def _predictor(self, form: Any, domain: Domain, state: State, dt: float) -> None:
+        diss = form.dissipation
+        r0 = self.step_rates(form, domain, state)
+        v_half = state.momenta + 0.5 * dt * r0.acceleration
+        v_pred = state.momenta + dt * r0.acceleration
+        th_half = state.thermal + 0.5 * dt * r0.dthermal_dt
+        th_pred = state.thermal + dt * r0.dthermal_dt
         a_half = a_pred = None
         if diss is not None:
-            a_half = s.alpha + 0.5 * dt * r0.dalpha_dt
-            a_pred = diss.clip(s.alpha + dt * r0.dalpha_dt)
-        sim._check_thermal(th_pred, "predicted ")
-        self._drift(sim, dt, v_half, r0.div_v)
+            a_half = state.alpha + 0.5 * dt * r0.dalpha_dt
+            a_pred = diss.clip(state.alpha + dt * r0.dalpha_dt)
+        check_thermal(form, state, th_pred, "predicted ")
+        self._drift(form, domain, state, dt, v_half, r0.div_v)
         del r0  # (used up: free its arrays before the evaluation)
-        sim._set_step_rates(None)
-        r1 = sim._evaluate(velocities=v_pred, thermal=th_pred, alpha=a_pred)
-        s.velocities = v_half + 0.5 * dt * r1.acceleration
-        s.thermal = th_half + 0.5 * dt * r1.dthermal_dt
+        self._set(state, None)
+        predicted = replace(state, momenta=v_pred, thermal=th_pred,
+                            alpha=state.alpha if a_pred is None else a_pred)
+        r1 = evaluate(form, domain, predicted, state.time)
+        del predicted
+        state.momenta = v_half + 0.5 * dt * r1.acceleration
+        state.thermal = th_half + 0.5 * dt * r1.dthermal_dt
         if diss is not None:
-            s.alpha = diss.clip(a_half + 0.5 * dt * r1.dalpha_dt)
-        sim._check_thermal(s.thermal)
-        sim._set_step_rates(r1, "predicted")
+            state.alpha = diss.clip(a_half + 0.5 * dt * r1.dalpha_dt)
+        check_thermal(form, state, state.thermal)
+        self._set(state, r1, "predicted")
 
 
-class SRLeapfrog:
+class _SRCarry:
+    """What both SR integrators carry between steps: the rates the last step ended with (for
+    the next time step) and the exact rates of the state, evaluated when asked for."""
+
+    _exact_after_step = False
+    """Whether the rates a step ends with are those of the new state (Heun) or of an
+    intermediate stage (the leapfrog's ``(r^{n+1}, S')``)."""
+
+    def init(self, form: Any, domain: Domain, state: State, t: float | None = None) -> None:
+        self._cache = None
+        self._step_rates = None
+        self._rates = None
+
+    def reset(self) -> None:
+        """Forget the rates carried from the last step: the next step starts from the state
+        alone, as a run restarted from it does (:meth:`init`)."""
+        self._cache = None
+        self._step_rates = None
+        self._rates = None
+
+    def rates(self, form: Any, domain: Domain, state: State) -> SRRates:
+        if self._rates is None:
+            self._rates = evaluate(form, domain, state, state.time)
+        return self._rates
+
+    def step_rates(self, form: Any, domain: Domain, state: State) -> SRRates:
+        if self._step_rates is None:
+            self._step_rates = self.rates(form, domain, state)
+        return self._step_rates
+
+    def matches(self) -> frozenset[str]:
+        if self._step_rates is None:
+            return frozenset()
+        if self._step_rates is self._rates:
+            return MATCHES_ALL
+        return frozenset({"positions", "thermal"})
+
+    def carried_arrays(self) -> list[np.ndarray | None]:
+        out: list[np.ndarray | None] = []
+        for r in (self._step_rates, self._rates):
+            if r is not None:
+                out += r.particle_arrays()
+        c = self._cache
+        if isinstance(c, dict):  # (the leapfrog's start of the next step)
+            out += [c["r"], c["nu"], c["K"], c["dS_dt"], c["U"]]
+        elif c is not None:  # (Heun's: the state it was evaluated at, and its rates)
+            out += list(c[0]) + c[1].particle_arrays()
+        return out
+
+    def _stepped(self, rates: SRRates) -> SRRates:
+        self._step_rates = rates
+        self._rates = rates if self._exact_after_step else None
+        return rates
+
+
+class SRLeapfrog(_SRCarry):
     """Generalised leapfrog (Stoermer-Verlet for non-separable ``H``) for SR ideal flow (SPEC §8).
 
     ``H(r, p) = sum nu e`` is not separable: ``v`` depends on ``r`` through ``N`` and the force on
@@ -174,6 +293,8 @@ class SRLeapfrog:
         self.iterations: tuple[int, int] = (0, 0)
         """Iterations of the last step's kick and drift fixed points."""
         self._cache: dict | None = None  # the end of the last step (see step)
+        self._step_rates: SRRates | None = None
+        self._rates: SRRates | None = None
 
     def _fixed_point(self, update, start, scale0, what):
         """Iterate ``X <- update(X)`` from ``start`` until the error of the last iterate is
@@ -204,9 +325,10 @@ class SRLeapfrog:
         raise ConvergenceError(f"SR leapfrog {what} fixed point did not converge in {self.max_iter} "
                                f"iterations (last relative change {prev / scale:.3g}); reduce dt")
 
-    def step(self, form: RelativisticFormulation, domain: Domain, state: SRState,
-             dt: float) -> SRRates:
-        """Advance ``state`` (a :class:`~varsph.relativistic.SRState`) by ``dt`` in place.
+    def step(self, form: RelativisticFormulation, domain: Domain, state: State,
+             dt: float, t: float | None = None) -> SRRates:
+        """Advance ``state`` (a :class:`~varsph.state.State`) by ``dt`` in place (from time
+        ``t``, default ``state.time``; the SR Lagrangian does not depend on it).
 
         ``form`` is a :class:`~varsph.relativistic.RelativisticFormulation`. Returns the rates
         at ``(r^{n+1}, S')`` (their ``dS_dt`` made the closing half-kick).
@@ -216,7 +338,7 @@ class SRLeapfrog:
         if form.thermal != "entropy":
             raise ConfigError("SRLeapfrog integrates ideal flow in the entropy form; with "
                               "dissipation use SRHeun (see sr_integrator)")
-        r0, S0, nu, K = state.positions, state.S, state.nu, state.thermal
+        r0, S0, nu, K = state.positions, state.momenta, state.amounts, state.thermal
         c = self._cache
         reuse = (c is not None and form.reference.name != "energy" and c["r"].shape == r0.shape
                  and np.array_equal(c["r"], r0) and np.array_equal(c["nu"], nu)
@@ -225,7 +347,7 @@ class SRLeapfrog:
             sm0, Sdot, U = c["smoothing"], c["dS_dt"], c["U"]
             x = form.prepare(domain, r0, S0, nu, K, sm0.H, smoothing=sm0)[0]
         else:
-            x, _, sm0 = form.prepare(domain, r0, S0, nu, K, state.H)
+            x, _, sm0 = form.prepare(domain, r0, S0, nu, K, state.smoothing_length)
             start = form.evaluate(domain, r0, S0, nu, K, sm0.H, x=x, smoothing=sm0)
             Sdot, U = start.dS_dt, start.primitives.U
         last = [U if self.warm else None]  # (each recovery starts from the last iterate's U)
@@ -262,23 +384,18 @@ class SRLeapfrog:
         # closing kick: S^{n+1} = S' + dt/2 Sdot(r^{n+1}, S')
         rates = form.evaluate(domain, r1, S1, nu, K, H1[0], x=x, guess=last[0], near=near[0])
         state.positions = r1
-        state.S = S1 + h * rates.dS_dt
-        state.H = rates.smoothing_length
+        state.momenta = S1 + h * rates.dS_dt
+        state.smoothing_length = rates.smoothing_length
         state.time += dt
         state.step += 1
         self.iterations = (it_k, it_d)
         self._cache = {"r": r1.copy(), "nu": nu.copy(), "K": None if K is None else np.array(K),
                        "smoothing": rates.smoothing, "dS_dt": rates.dS_dt,
                        "U": rates.primitives.U}
-        return rates
-
-    def reset(self) -> None:
-        """Forget the rates carried from the last step: the next step starts from the state
-        alone, as a run restarted from it does."""
-        self._cache = None
+        return self._stepped(rates)
 
 
-class SRHeun:
+class SRHeun(_SRCarry):
     """Heun's method (RK2) for SR runs in the energy form, state ``(r, S, e_tilde, alpha)`` (SPEC §8).
 
     With ``f = (v, dS/dt, de/dt, dalpha/dt)`` evaluated by the formulation (dissipation included),
@@ -303,21 +420,20 @@ class SRHeun:
     """
 
     name = "sr_heun"
+    _exact_after_step = True
 
     def __init__(self) -> None:
         self._cache = None  # (state arrays, rates) at the end of the last step
-
-    def reset(self) -> None:
-        """Forget the rates carried from the last step (see :meth:`SRLeapfrog.reset`)."""
-        self._cache = None
+        self._step_rates: SRRates | None = None
+        self._rates: SRRates | None = None
 
     @staticmethod
-    def _key(state: SRState) -> tuple:
+    def _key(state: State) -> tuple:
         return tuple(None if a is None else np.array(a, copy=True)
-                     for a in (state.positions, state.S, state.nu, state.thermal, state.alpha,
+                     for a in (state.positions, state.momenta, state.amounts, state.thermal, state.alpha,
                                state.entropy))
 
-    def _cached(self, state: SRState):
+    def _cached(self, state: State):
         c = self._cache
         if c is None:
             return None
@@ -328,9 +444,9 @@ class SRHeun:
                 return None
         return c[1]
 
-    def step(self, form: RelativisticFormulation, domain: Domain, state: SRState,
-             dt: float) -> SRRates:
-        """Advance ``state`` (:class:`~varsph.relativistic.SRState`, energy form: ``thermal`` is
+    def step(self, form: RelativisticFormulation, domain: Domain, state: State,
+             dt: float, t: float | None = None) -> SRRates:
+        """Advance ``state`` (:class:`~varsph.state.State`, energy form: ``thermal`` is
         ``e_tilde`` or ``e``, ``alpha`` set, ``entropy`` set with the dual-energy scheme) by ``dt``
         in place; return the rates at the new state."""
         if not (dt > 0.0 and np.isfinite(dt)):
@@ -341,11 +457,11 @@ class SRHeun:
                               "use SRLeapfrog for ideal flow")
         if state.alpha is None:
             raise ConfigError("SRHeun needs state.alpha (the viscosity parameters)")
-        r0, S0, th0, a0, nu = state.positions, state.S, state.thermal, state.alpha, state.nu
+        r0, S0, th0, a0, nu = state.positions, state.momenta, state.thermal, state.alpha, state.amounts
         K0 = state.entropy
         k1 = self._cached(state)
         if k1 is None:
-            k1 = form.evaluate(domain, r0, S0, nu, th0, state.H, alpha=a0, entropy=K0)
+            k1 = form.evaluate(domain, r0, S0, nu, th0, state.smoothing_length, alpha=a0, entropy=K0)
         # predictor: y* = y^n + dt f(y^n)
         r1 = r0 + dt * k1.v
         domain.wrap(r1)
@@ -359,18 +475,18 @@ class SRHeun:
         r2 = r0 + h * (k1.v + k2.v)
         domain.wrap(r2)
         state.positions = r2
-        state.S = S0 + h * (k1.dS_dt + k2.dS_dt)
+        state.momenta = S0 + h * (k1.dS_dt + k2.dS_dt)
         state.thermal = th0 + h * (k1.dthermal_dt + k2.dthermal_dt)
         state.alpha = diss.clip(a0 + h * (k1.dalpha_dt + k2.dalpha_dt))
         if K0 is not None:
             state.entropy = K0 + h * (k1.dentropy_dt + k2.dentropy_dt)
         state.time += dt
         state.step += 1
-        rates = form.evaluate(domain, state.positions, state.S, nu, state.thermal,
+        rates = form.evaluate(domain, state.positions, state.momenta, nu, state.thermal,
                               k2.smoothing_length, alpha=state.alpha, entropy=state.entropy)
-        state.H = rates.smoothing_length
+        state.smoothing_length = rates.smoothing_length
         self._cache = (self._key(state), rates)
-        return rates
+        return self._stepped(rates)
 
 
 def sr_integrator(form: RelativisticFormulation) -> SRLeapfrog | SRHeun:

@@ -17,31 +17,29 @@ rate sums to zero to rounding (SPEC §9 T5).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from functools import cache
+from typing import Any
 
 import numba as nb
 import numpy as np
 
+from .diagnostics import totals
 from .dissipation import DISSIPATIVE, IDEAL, TERMS, Dissipation, dissipation_pair, terms_option
 from .domain import Domain
+from .engine import ForceTable, Formulation, evaluate, require_cartesian
 from .eos import IdealGas
 from .errors import ConfigError, StateError
-from .kernels import H_OVER_HDA, Kernel, gradient_factors, w_dwq_iq
+from .integrators import Leapfrog
+from .kernels import gradient_factors, w_dwq_iq
 from .loops import FAST, float_bits, gather_with, put_table, scatter_rows, uniform
-from .memory import release_free_memory
+from .neighbours import NeighbourLists
 from .phases import phase
 from .reference import Reference, get_reference
 from .simd import wide_vectors
-from .smoothing import (
-    EQUAL_H,
-    NO_PSI,
-    Smoothing,
-    check_settings,
-    fixed_smoothing,
-    resum,
-    solve_smoothing_length,
-)
+from .smoothing import EQUAL_H, NO_PSI, Smoothing, resum
+from .state import State
 from .threads import n_threads
 
 
@@ -267,8 +265,27 @@ class Rates:
                 + self.smoothing.particle_arrays())
 
 
-class NewtonianFormulation:
-    """Newtonian ideal-fluid formulation with a pluggable reference density.
+@dataclass
+class Thermodynamics:
+    """What :meth:`NewtonianFormulation.end_density` finds from the kernel sums, ``(N,)`` each."""
+
+    density: np.ndarray
+    """``rho = m y / x`` (SPEC §5)."""
+    pressure: np.ndarray
+    internal_energy: np.ndarray
+    entropy: np.ndarray
+    """Entropy function ``A = P / rho**gamma``."""
+    pressure_factor: np.ndarray
+    """``Q = P x / y**2`` (SPEC §5)."""
+    sound_speed: np.ndarray
+
+
+class NewtonianFormulation(Formulation):
+    """Newtonian ideal-fluid formulation with a pluggable reference density (SPEC §4-5).
+
+    The state's ``momenta`` are the velocities, its ``amounts`` the masses and its
+    ``thermal`` the entropy function ``A`` or the specific internal energy ``u``
+    (:attr:`thermal`). :func:`varsph.engine.evaluate` evaluates it through its hooks.
 
     Parameters
     ----------
@@ -291,18 +308,19 @@ class NewtonianFormulation:
         :class:`~varsph.dissipation.Dissipation` settings, or ``None`` for ideal flow.
     """
 
+    regime = "newtonian"
+
     def __init__(self, kernel: str = "M4", dimension: int = 1, reference: str = "mass",
                  gamma: float = 5.0 / 3.0, eta: float | None = None, h_tolerance: float = 1e-10,
                  fixed_h: bool = False, dissipation: Dissipation | None = None) -> None:
-        self.kernel = Kernel(kernel, dimension)
-        self.dimension = self.kernel.dimension
+        super().__init__(kernel, dimension, eta, h_tolerance, fixed_h)
         self.reference: Reference = get_reference(reference)
         self.eos = IdealGas(gamma)
-        self.eta, self.h_tolerance = check_settings(self.kernel,
-                                                    default_eta(self.kernel) if eta is None else eta,
-                                                    h_tolerance)
-        self.fixed_h = bool(fixed_h)
         self.dissipation = dissipation
+        self.full_force_table = False
+        """Write every column of the force table and run the pass variant that reads them all
+        (no flag of ``opt`` that lets it skip columns): the same rates to rounding, slower;
+        for tests that compare the variants."""
 
     @property
     def gamma(self) -> float:
@@ -313,17 +331,19 @@ class NewtonianFormulation:
         """The evolved thermal variable: ``"entropy"`` or ``"internal_energy"``."""
         return self.reference.thermal
 
-    def weights(self, masses, entropy, internal_energy):
-        """Volume and constraint weights ``(x, z)`` for the current thermal state (SPEC §5)."""
-        return self.reference.weights(masses, entropy, internal_energy, self.gamma)
-
-    def smooth(self, domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.ndarray,
-               H: np.ndarray) -> Smoothing:
-        """Solve (or, with ``fixed_h``, keep) the smoothing lengths and return the grad-h sums."""
-        if self.fixed_h:
-            return fixed_smoothing(domain, positions, x, z, H, self.kernel.id)
-        return solve_smoothing_length(domain, positions, x, z, H, self.kernel.id, self.eta,
-                                      tol=self.h_tolerance)
+    def weights(self, domain: Domain, state: State, t: float, x: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, Smoothing | None]:
+        """Volume and constraint weights ``(x, z, None)`` of the state's thermal variable
+        (SPEC §5); with ``x`` given, that and the reference's ``z``."""
+        m = state.amounts
+        if x is not None:
+            n = m.size
+            return x, self.reference.weights(m, np.ones(n), np.ones(n), self.gamma)[1], None
+        if self.thermal == "entropy":
+            x, z = self.reference.weights(m, state.thermal, None, self.gamma)
+        else:
+            x, z = self.reference.weights(m, None, state.thermal, self.gamma)
+        return x, z, None
 
     def thermodynamics(self, masses, x, y, thermal):
         """Density, pressure, internal energy and entropy from the smoothed weights.
@@ -341,45 +361,31 @@ class NewtonianFormulation:
             A = self.eos.entropy_from_internal_energy(rho, u)
         return rho, P, u, A
 
-    def evaluate(self, domain: Domain, positions: np.ndarray, velocities: np.ndarray,
-                 masses: np.ndarray, thermal: np.ndarray, H: np.ndarray,
-                 x: np.ndarray | None = None, smoothing: Smoothing | None = None,
-                 alpha: np.ndarray | None = None) -> Rates:
-        """Rates of change for a state.
+    def check(self, state: State) -> State:
+        """Dissipation needs the viscosity parameters ``alpha``."""
+        if self.dissipation is not None and state.alpha is None:
+            raise ConfigError("dissipation is on but no alpha (viscosity parameter) was given")
+        return state
 
-        ``x`` overrides the volume weights (frozen weights). ``smoothing`` reuses the result of an
-        earlier smoothing pass for the same positions and weights (only velocities changed).
-        ``alpha`` is the per-particle viscosity parameter (needed with dissipation).
-        """
+    def end_density(self, domain: Domain, state: State, x: np.ndarray, z: np.ndarray,
+                    sm: Smoothing, t: float, guess: np.ndarray | None = None
+                    ) -> tuple[Thermodynamics, ForceTable]:
+        """The thermodynamics (SPEC §5) and the force table, of the columns that the pass
+        variant for this state reads (:func:`_force_options`)."""
         d = self.dimension
-        n = masses.size
-        release_free_memory(n)  # (peak memory: before the H solve's lists)
-        if x is None:
-            if self.thermal == "entropy":
-                x, z = self.weights(masses, thermal, None)
-            else:
-                x, z = self.weights(masses, None, thermal)
-        else:
-            z = self.weights(masses, np.ones(n), np.ones(n))[1]
-        sm = self.smooth(domain, positions, x, z, H) if smoothing is None else smoothing
-        rho, P, u, A = self.thermodynamics(masses, x, sm.y, thermal)
+        n = state.n
+        masses, alpha = state.amounts, state.alpha
+        rho, P, u, A = self.thermodynamics(masses, x, sm.y, state.thermal)
         check_thermo(rho, P)
         Q = P * x / sm.y**2
         c = self.eos.sound_speed(rho, P)
         diss = self.dissipation
-        if diss is not None and alpha is None:
-            raise ConfigError("dissipation is on but no alpha (viscosity parameter) was given")
-        # the pair pass gathers over the smoothing's neighbour lists (sorted frame, local memory)
-        lists = sm.frame_lists(domain, positions)
-        o = sm.order
-        release_free_memory(n)  # (peak memory: before the table)
-        opt = _force_options(diss, x, z, masses, sm, alpha)
-        props = np.empty((n, _FORCE_COLUMNS))  # (the sorted frame: slot s is particle o[s])
-        props[:, _COL_VELOCITY + d:] = 0.0  # (the velocity beyond the dimension)
+        opt = DISSIPATIVE if self.full_force_table else _force_options(diss, x, z, masses, sm,
+                                                                       alpha)
         ih, cf = gradient_factors(sm.H, self.kernel.id, d)  # 1/H, C_d / H**(d + 2)
         # (the columns the pass reads: the others are left unwritten)
         columns = [(_COL_MASS, masses), (_COL_PRESSURE_FACTOR, Q), (_COL_H, sm.H),
-                   (_COL_INV_H, ih), (_COL_GRADIENT_NORM, cf), (_COL_VELOCITY, velocities)]
+                   (_COL_INV_H, ih), (_COL_GRADIENT_NORM, cf), (_COL_VELOCITY, state.momenta)]
         if not opt & _MASS_WEIGHTS:
             columns += [(_COL_VOLUME_WEIGHT, x), (_COL_CONSTRAINT_WEIGHT, z)]
         if not opt & NO_PSI:
@@ -390,26 +396,38 @@ class NewtonianFormulation:
                         (_COL_ALPHA, alpha if diss is not None else np.zeros(n))]
         if opt & TERMS == DISSIPATIVE:
             columns += [(_COL_PRESSURE, P), (_COL_INTERNAL_ENERGY, u)]
-        put_table(props, columns, o)
-        del columns, ih, cf  # (peak memory)
         par = np.array([0.0 if diss is None else diss.alpha_u])
-        out_s = np.empty((n, _FORCE_OUTPUTS))  # (every row is written)
-        with phase("force"):
-            _force_pass(self.kernel.id, d, opt)(*lists.arrays(), props, par, out_s, n_threads())
-        del props  # (peak memory: the rates below are built without the table)
-        out = scatter_rows(out_s, o)
-        del out_s
-        acceleration = out[:, _OUT_FORCE:_OUT_FORCE + d] / masses[:, None]
-        dy_dt = out[:, _OUT_DY_DT]
-        du_ideal = Q * dy_dt / masses  # SPEC §5: m du/dt = Q dy/dt
+        thermo = Thermodynamics(density=rho, pressure=P, internal_energy=u, entropy=A,
+                                pressure_factor=Q, sound_speed=c)
+        return thermo, ForceTable(opt=opt, width=_FORCE_COLUMNS, columns=columns,
+                                  outputs=_FORCE_OUTPUTS, par=par)
+
+    def run_force(self, lists: NeighbourLists, props: np.ndarray, par: np.ndarray,
+                  out: np.ndarray, opt: int) -> None:
+        """The compiled :func:`force_gather_term` pass (:func:`_force_pass`)."""
+        _force_pass(self.kernel.id, self.dimension, opt)(*lists.arrays(), props, par, out,
+                                                           n_threads())
+
+    def end_force(self, state: State, x: np.ndarray, z: np.ndarray, sm: Smoothing,
+                  density: Thermodynamics, sums: np.ndarray, t: float) -> Rates:
+        """The rates of SPEC §5 (with dissipation §7) from the force pass's sums."""
+        d = self.dimension
+        n = state.n
+        masses, alpha = state.amounts, state.alpha
+        th = density
+        A, u, c = th.entropy, th.internal_energy, th.sound_speed
+        acceleration = sums[:, _OUT_FORCE:_OUT_FORCE + d] / masses[:, None]
+        dy_dt = sums[:, _OUT_DY_DT]
+        du_ideal = th.pressure_factor * dy_dt / masses  # SPEC §5: m du/dt = Q dy/dt
         div_v = -dy_dt / sm.y
         rates = Rates(acceleration=acceleration, du_dt=du_ideal, dthermal_dt=np.zeros(n),
-                      density=rho, pressure=P, internal_energy=u, entropy=A, sound_speed=c,
-                      smoothing_length=sm.H, x=x, z=z, div_v=div_v, smoothing=sm)
+                      density=th.density, pressure=th.pressure, internal_energy=u, entropy=A,
+                      sound_speed=c, smoothing_length=sm.H, x=x, z=z, div_v=div_v, smoothing=sm)
+        diss = self.dissipation
         if diss is not None:
             # the acceleration above includes the viscous part
-            rates.viscous_heating = out[:, _OUT_VISCOUS_HEATING] / masses
-            rates.conduction = out[:, _OUT_CONDUCTION] / masses
+            rates.viscous_heating = sums[:, _OUT_VISCOUS_HEATING] / masses
+            rates.conduction = sums[:, _OUT_CONDUCTION] / masses
             du_diss = rates.viscous_heating + rates.conduction
             rates.du_dt = du_ideal + du_diss
             rates.alpha = alpha
@@ -421,6 +439,83 @@ class NewtonianFormulation:
         if self.thermal == "internal_energy":
             rates.dthermal_dt = rates.du_dt
         return rates
+
+    def evaluate(self, domain: Domain, positions: np.ndarray, velocities: np.ndarray,
+                 masses: np.ndarray, thermal: np.ndarray, H: np.ndarray,
+                 x: np.ndarray | None = None, smoothing: Smoothing | None = None,
+                 alpha: np.ndarray | None = None, t: float = 0.0) -> Rates:
+        """Rates of change for a state given as arrays (:func:`varsph.engine.evaluate`).
+
+        ``x`` overrides the volume weights (frozen weights). ``smoothing`` reuses the result of an
+        earlier smoothing pass for the same positions and weights (only velocities changed).
+        ``alpha`` is the per-particle viscosity parameter (needed with dissipation).
+        """
+        state = State(positions, velocities, masses, thermal, H, alpha=alpha)
+        return evaluate(self, domain, state, t, x=x, smoothing=smoothing)
+
+    # ------------------------------------------------------------------ run hooks
+    momentum_name = "velocity"
+    """What the state's ``momenta`` are, in messages."""
+
+    @property
+    def thermal_name(self) -> str:
+        """The thermal variable, in messages: ``"entropy"`` or ``"internal energy"``."""
+        return "entropy" if self.thermal == "entropy" else "internal energy"
+
+    def validate(self, domain: Domain, state: State) -> None:
+        """Raise :class:`StateError` naming the first bad particle (:meth:`State.validate`)."""
+        require_cartesian(self, domain)
+        state.validate(domain, self.thermal_name, "positive", "velocities", "mass")
+
+    def integrator(self) -> Leapfrog:
+        """The integrator of a run: the kick-drift-kick :class:`~varsph.integrators.Leapfrog`."""
+        return Leapfrog()
+
+    def timestep(self, domain: Domain, state: State, rates: Rates, courant: float) -> float:
+        """``dt = C min_a H_a / v_dt_a`` (:meth:`signal_speed`), also
+        ``dt <= 0.25 min_a sqrt(H_a / |a_a|)`` (SPEC §8), for the rates a step starts from."""
+        vdt = self.signal_speed(domain, state.positions, state.momenta, rates)
+        H = rates.smoothing_length
+        dt = courant * float(np.min(H / vdt))
+        a = rates.acceleration
+        amag = np.sqrt(np.einsum("ij,ij->i", a, a))
+        with np.errstate(divide="ignore"):
+            dt_acc = 0.25 * float(np.min(np.sqrt(H / amag)))
+        return min(dt, dt_acc)
+
+    def internal_energy_of(self, domain: Domain, state: State, rates: Rates,
+                           matches: frozenset[str], exact: Callable[[], Rates]) -> np.ndarray:
+        """``u`` of each particle: the carried rates' where they were evaluated at the state's
+        thermal variable, else from it at their smoothing (the positions match)."""
+        if "thermal" in matches:
+            return rates.internal_energy
+        return self.internal_energy(domain, state.positions, state.amounts, state.thermal,
+                                    rates.smoothing)
+
+    def diagnostics(self, domain: Domain, state: State, rates: Rates, matches: frozenset[str],
+                    exact: Callable[[], Rates]) -> dict[str, Any]:
+        """The totals of :func:`varsph.diagnostics.totals` (mass, momentum, angular momentum,
+        kinetic, internal and total energy); their budget: all conserved (SPEC §9)."""
+        u = self.internal_energy_of(domain, state, rates, matches, exact)
+        return totals(state.positions, state.momenta, state.amounts, u)
+
+    def snapshot_fields(self, state: State, rates: Rates) -> dict[str, np.ndarray]:
+        """Per-particle arrays a snapshot stores, by GADGET/SWIFT name."""
+        return {
+            "Coordinates": state.positions, "Velocities": state.momenta, "Masses": state.amounts,
+            "Density": rates.density, "InternalEnergy": rates.internal_energy,
+            "Pressure": rates.pressure, "SmoothingLength": rates.smoothing_length,
+            "Entropy": rates.entropy, "VolumeWeight": rates.x, "SoundSpeed": rates.sound_speed,
+            "ThermalVariable": state.thermal,
+        }
+
+    @classmethod
+    def from_dict(cls, f: dict[str, Any], dimension: int) -> NewtonianFormulation:
+        """The formulation :meth:`to_dict` describes, in ``dimension`` dimensions."""
+        diss = None if f["dissipation"] is None else Dissipation(**f["dissipation"])
+        return cls(kernel=f["kernel"], dimension=dimension, reference=f["reference"],
+                   gamma=f["gamma"], eta=f["eta"], h_tolerance=f["h_tolerance"],
+                   fixed_h=f["fixed_h"], dissipation=diss)
 
     def signal_speed(self, domain: Domain, positions: np.ndarray, velocities: np.ndarray,
                      rates: Rates) -> np.ndarray:
@@ -445,7 +540,7 @@ class NewtonianFormulation:
         of ``smoothing`` (which may have been computed for another thermal state)."""
         if self.thermal == "internal_energy":
             return thermal.copy()
-        x, z = self.weights(masses, thermal, None)
+        x, z = self.reference.weights(masses, thermal, None, self.gamma)
         y = smoothing.y
         if self.reference.name == "entropy":  # x depends on A: recompute y at the same H
             y = resum(smoothing, x, z, self.kernel.id, self.dimension, fixed=True).y
@@ -474,12 +569,6 @@ class NewtonianFormulation:
             "fixed_h": self.fixed_h,
             "dissipation": None if self.dissipation is None else self.dissipation.to_dict(),
         }
-
-
-def default_eta(kernel: Kernel) -> float:
-    """``eta_H = 2.4`` for M4, scaled by ``H / h_DA`` for other kernels (equal resolution, SPEC §3.2)."""
-    d = kernel.dimension
-    return 2.4 * float(H_OVER_HDA[kernel.id, d - 1] / H_OVER_HDA[0, d - 1])
 
 
 def check_thermo(rho: np.ndarray, P: np.ndarray) -> None:

@@ -27,12 +27,15 @@ particle and its conserved values. Nothing is floored.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
 from functools import cache
+from typing import Any
 
 import numba as nb
 import numpy as np
 
+from .diagnostics import totals
 from .dissipation import (
     DISSIPATIVE,
     IDEAL,
@@ -43,19 +46,19 @@ from .dissipation import (
     terms_option,
 )
 from .domain import Domain
+from .engine import ForceTable, Formulation, density_pass, evaluate, require_cartesian
 from .eos import ConformalGas, SRIdealGas, conformal_temperature, sr_ideal_enthalpy
 from .errors import ConfigError, ConvergenceError, StateError, unknown_name
-from .kernels import Kernel, gradient_factors, w_dwq_iq
+from .integrators import MATCHES_ALL, SRHeun, SRLeapfrog, sr_integrator
+from .kernels import gradient_factors, w_dwq_iq
 from .loops import FAST, float_bits, gather_with, put_table, scatter_rows
-from .newtonian import default_eta, ideal_pair
+from .neighbours import NeighbourLists
+from .newtonian import ideal_pair
 from .reference import SRReference, get_sr_reference
 from .smoothing import (
     Smoothing,
-    check_settings,
-    fixed_smoothing,
-    resum,
-    solve_smoothing_length,
 )
+from .state import State
 from .threads import SERIAL_BELOW, n_threads, threads_for
 
 SREos = SRIdealGas | ConformalGas
@@ -110,6 +113,11 @@ class SRPrimitives:
     form: np.ndarray | None = None
     """Dual-energy recovery (:func:`recover_dual`): ``(N,)`` int8, 0 where the energy form was
     used, 1 where the entropy form was; ``None`` for a single-form recovery."""
+
+    def particle_arrays(self) -> list[np.ndarray | None]:
+        """The per-particle arrays (some may be ``None``)."""
+        return [self.v, self.gamma, self.U, self.n, self.P, self.w, self.u, self.T, self.s,
+                self.form]
 
 
 @dataclass
@@ -932,6 +940,20 @@ BASES: dict[str, type] = {"baryon": SRIdealGas, "entropy": ConformalGas}
 
 
 @dataclass
+class SRDensity:
+    """What :meth:`RelativisticFormulation.end_density` finds from the kernel sums."""
+
+    N: np.ndarray
+    """Lab-frame density ``N = nu y / x`` (SPEC §6.1), ``(N,)``."""
+    primitives: SRPrimitives
+    e: np.ndarray
+    """Energy per base (SPEC §6.2)."""
+    e_tilde: np.ndarray
+    """``e - 1`` (Gamma-law gas) or ``e`` (conformal)."""
+    sound_speed: np.ndarray
+
+
+@dataclass
 class SRRates:
     """Everything the SR formulation evaluates for one state (c = 1).
 
@@ -990,8 +1012,15 @@ class SRRates:
     """Dual energy: ``dK/dt = (Gamma - 1) gamma n**(1 - Gamma) viscous_heating`` (SPEC §7), ``>= 0``
     [entropy constant / time]; ``None`` when the state carries no ``K``."""
 
+    def particle_arrays(self) -> list[np.ndarray | None]:
+        """The per-particle arrays, those of :attr:`smoothing` and :attr:`primitives` included
+        (some may be the same array, or ``None``)."""
+        return ([getattr(self, f.name) for f in fields(self)
+                 if f.name not in ("smoothing", "primitives")]
+                + self.primitives.particle_arrays() + self.smoothing.particle_arrays())
 
-class RelativisticFormulation:
+
+class RelativisticFormulation(Formulation):
     """Special-relativistic fluid formulation (SPEC §6; with dissipation §7), c = 1.
 
     The state of a particle is its position ``r``, canonical momentum per base ``S`` (``p = nu S``),
@@ -1039,12 +1068,13 @@ class RelativisticFormulation:
         fast gas). ``S`` and ``e`` are evolved as without it, so their sums stay conserved.
     """
 
+    regime = "relativistic"
+
     def __init__(self, kernel: str = "M4", dimension: int = 1, base: str = "baryon",
                  reference: str = "base", eos: SREos | None = None, eta: float | None = None,
                  h_tolerance: float = 1e-10, fixed_h: bool = False,
                  dissipation: Dissipation | None = None, dual_energy: float = 0.0) -> None:
-        self.kernel = Kernel(kernel, dimension)
-        self.dimension = self.kernel.dimension
+        super().__init__(kernel, dimension, eta, h_tolerance, fixed_h)
         key = str(base).strip().lower()
         if key not in BASES:
             raise unknown_name("base", base, BASES)
@@ -1058,10 +1088,6 @@ class RelativisticFormulation:
         if self.reference.name == "entropy_weighted" and key != "baryon":
             raise ConfigError("reference 'entropy_weighted' (x = nu K^(1/Gamma)) needs the Gamma-law "
                               "gas (base='baryon'); with base='entropy' use 'base'")
-        self.eta, self.h_tolerance = check_settings(self.kernel,
-                                                    default_eta(self.kernel) if eta is None else eta,
-                                                    h_tolerance)
-        self.fixed_h = bool(fixed_h)
         if dissipation is not None and not isinstance(dissipation, Dissipation):
             raise ConfigError(f"dissipation must be a Dissipation instance or None, got {dissipation!r}")
         if dissipation is not None and self.reference.name == "entropy_weighted":
@@ -1148,15 +1174,6 @@ class RelativisticFormulation:
         return pos, S, nu, K
 
     # ---------------------------------------------------------------- building blocks
-    def smooth(self, domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.ndarray,
-               H: np.ndarray, near: Smoothing | None = None) -> Smoothing:
-        """Solve (or, with ``fixed_h``, keep) the smoothing lengths and return the grad-h sums
-        (on the lists of ``near``, the smoothing of nearby positions, where they serve)."""
-        if self.fixed_h:
-            return fixed_smoothing(domain, positions, x, z, H, self.kernel.id)
-        return solve_smoothing_length(domain, positions, x, z, H, self.kernel.id, self.eta,
-                                      tol=self.h_tolerance, near=near)
-
     def primitives(self, N: np.ndarray, S: np.ndarray, K: np.ndarray | None,
                    entropy: np.ndarray | None = None,
                    guess: np.ndarray | None = None) -> SRPrimitives:
@@ -1200,17 +1217,18 @@ class RelativisticFormulation:
             return self.eos.sound_speed(prim.u)
         return self.eos.sound_speed(prim.n)
 
-    def weights(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
-                K: np.ndarray | None, H: np.ndarray) -> tuple[np.ndarray, np.ndarray, Smoothing | None]:
+    def _state_weights(self, domain: Domain, state: State) -> tuple[np.ndarray, np.ndarray,
+                                                                     Smoothing | None]:
         """Volume and constraint weights ``(x, z)`` for the state, and a reusable smoothing pass.
 
         For ``energy`` the weights are ``x = nu e`` with ``e`` from the standard density
         ``N = sum nu W`` (a pre-pass with ``x = nu``); the pre-pass's smoothing is returned, as the
         ``H`` solve depends on ``z = nu`` only. Otherwise the third item is ``None``. In the energy
-        form (dissipation on) ``K`` holds the state's ``e_tilde`` or ``e``, and ``energy`` uses
-        ``x = nu e`` with that ``e`` directly (no pre-pass).
+        form (dissipation on) ``thermal`` holds the state's ``e_tilde`` or ``e``, and ``energy``
+        uses ``x = nu e`` with that ``e`` directly (no pre-pass).
         """
         ref = self.reference
+        nu, K = state.amounts, state.thermal
         if self.thermal == "energy":  # K holds e_tilde (Gamma-law) or e (conformal)
             if ref.name == "base":
                 return nu, nu, None
@@ -1220,46 +1238,154 @@ class RelativisticFormulation:
         if ref.name != "energy":
             x, z = ref.weights(nu, K, None, self.gamma or 1.0)
             return x, z, None
-        sm0 = self.smooth(domain, positions, nu, nu, H)
-        prim = self.primitives(sm0.y, S, K)
+        sm0 = self.smooth(domain, state.positions, nu, nu, state.smoothing_length)
+        prim = self.primitives(sm0.y, state.momenta, K)
         e, _ = self.energy_per_base(prim, sm0.y)
         x, z = ref.weights(nu, K, e, 1.0)
         return x, z, sm0
 
     def prepare(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                 thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None,
-                smoothing: Smoothing | None = None) -> tuple[np.ndarray, np.ndarray, Smoothing]:
+                smoothing: Smoothing | None = None, t: float = 0.0
+                ) -> tuple[np.ndarray, np.ndarray, Smoothing]:
         """Weights ``(x, z)`` and the smoothing pass an evaluation of this state would use.
 
         An integrator calls this once per step to freeze ``x`` (it matters for ``energy``) and to
         reuse the smoothing while only ``S`` changes. Arguments as for :meth:`evaluate`.
         """
-        pos, S, nu, K = self._check_inputs(positions, S, nu, thermal)
-        with threads_for(nu.shape[0]):
-            return self._smoothing_for(domain, pos, S, nu, K, H, x, smoothing)
+        state = State(positions, S, nu, thermal, H)
+        with threads_for(state.n):
+            _, x, z, sm = density_pass(self, domain, state, t, x=x, smoothing=smoothing)
+        return x, z, sm
 
-    def _smoothing_for(self, domain, pos, S, nu, K, H, x, smoothing, near=None):
-        """Weights and smoothing for an evaluation; ``x`` and ``smoothing`` may be given, and
-        ``near`` (nearby positions' smoothing) lends its lists to the H solve."""
-        z = nu
-        if x is None:
-            x, z, sm0 = self.weights(domain, pos, S, nu, K, H)
-        else:
-            x = _per_particle("x", x, nu.shape[0])
-            sm0 = None
-        if smoothing is not None:
-            return x, z, smoothing
-        if sm0 is not None:  # same H (it depends on z only); recompute y, psi with the new x
-            return x, z, resum(sm0, x, z, self.kernel.id, self.dimension, fixed=self.fixed_h)
-        return x, z, self.smooth(domain, pos, x, z, H, near)
+    # ---------------------------------------------------------------- the engine's hooks
+    def check(self, state: State) -> State:
+        """The state with its arrays checked and made contiguous float64 (named errors):
+        shapes, finite positions and ``S``, ``nu > 0``, the thermal variable of :attr:`thermal`,
+        ``alpha`` with dissipation, the dual-energy ``entropy``."""
+        return self._check_state(state, True)
+
+    def _check_state(self, state: State, rates: bool) -> State:
+        """:meth:`check`; with ``rates=False`` (a density pass and recovery only) without the
+        checks of ``alpha`` and ``entropy``, which only the rates read."""
+        n_p = np.shape(state.amounts)[0]
+        alpha = state.alpha
+        if not rates:
+            pos, S, nu, K = self._check_inputs(state.positions, state.momenta, state.amounts,
+                                               state.thermal)
+            return State(pos, S, nu, K, state.smoothing_length, state.ids, state.time,
+                         state.step, alpha, state.entropy)
+        if self.dissipation is not None:
+            if alpha is None:
+                raise ConfigError("dissipation is on but no alpha (viscosity parameter) was given")
+            alpha = _per_particle("alpha", alpha, n_p)
+        entropy = self._check_entropy(state.entropy, n_p)
+        pos, S, nu, K = self._check_inputs(state.positions, state.momenta, state.amounts,
+                                           state.thermal)
+        return State(pos, S, nu, K, state.smoothing_length, state.ids, state.time, state.step,
+                     alpha, entropy)
+
+    def weights(self, domain: Domain, state: State, t: float, x: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, Smoothing | None]:
+        """``(x, z, pre)`` (:meth:`_state_weights`); with frozen ``x`` given, ``z = nu``."""
+        if x is not None:
+            return _per_particle("x", x, state.n), state.amounts, None
+        return self._state_weights(domain, state)
+
+    def _recover(self, state: State, x: np.ndarray, sm: Smoothing,
+                 guess: np.ndarray | None) -> tuple[np.ndarray, SRPrimitives]:
+        """``N = nu y / x`` (SPEC §6.1) and the primitives recovered from it (SPEC §6.4)."""
+        self.density_evaluations += 1
+        N = state.amounts * sm.y / x  # SPEC §6.1
+        _check_density(N)
+        return N, self.primitives(N, state.momenta, state.thermal, state.entropy, guess)
+
+    def end_density(self, domain: Domain, state: State, x: np.ndarray, z: np.ndarray,
+                    sm: Smoothing, t: float, guess: np.ndarray | None = None
+                    ) -> tuple[SRDensity, ForceTable]:
+        """The recovered primitives (SPEC §6.4), the energies per base and the force table
+        (SPEC §6.3; with dissipation the columns of §7)."""
+        d = self.dimension
+        diss = self.dissipation
+        nu = state.amounts
+        N, prim = self._recover(state, x, sm, guess)
+        if diss is None:
+            e, et = self.energy_per_base(prim, N)
+        else:  # the state's own energy (SPEC §6.4: evolve e_tilde so the rest mass stays out)
+            et = np.array(state.thermal, dtype=np.float64)
+            e = self._energy_from_thermal(et)
+        Q = prim.P * x / sm.y**2  # SPEC §6.3
+        c = self.sound_speed(prim)
+        ih, cf = gradient_factors(sm.H, self.kernel.id, d)  # 1/H, C_d / H**(d + 2)
+        # (the columns the pass reads: the others are left unwritten)
+        columns = [(_TX, x), (_TZ, z), (_TPSI, sm.psi), (_TQ, Q), (_TH, sm.H), (_TIH, ih),
+                   (_TCF, cf), (_TV, prim.v)]
+        if diss is not None:
+            if isinstance(self.eos, SRIdealGas):  # SPEC §7: u = E - 1
+                u_cond, eps_P = prim.u, prim.n * prim.w
+            else:  # conformal: u = E = eps / n, eps = 3 P
+                u_cond, eps_P = 3.0 * prim.P / prim.n, 4.0 * prim.P
+            columns += [(_TNU, nu), (_TN, N), (_TW, prim.w), (_TP, prim.P),
+                        (_TEPS_P, eps_P), (_TC, c), (_TU, u_cond), (_TALPHA, state.alpha)]
+        par = np.array([0.0 if diss is None else diss.alpha_u])
+        density = SRDensity(N=N, primitives=prim, e=e, e_tilde=et, sound_speed=c)
+        return density, ForceTable(opt=terms_option(diss), width=_TCOLUMNS, columns=columns,
+                                   outputs=_NOUT, par=par)
+
+    def run_force(self, lists: NeighbourLists, props: np.ndarray, par: np.ndarray,
+                  out: np.ndarray, opt: int) -> None:
+        """The compiled :func:`sr_force_gather_term` pass (:func:`_sr_force_pass`)."""
+        self.force_passes += 1
+        _sr_force_pass(self.kernel.id, opt)(*lists.arrays(), props, par, out, self.dimension,
+                                             n_threads())
+
+    def end_force(self, state: State, x: np.ndarray, z: np.ndarray, sm: Smoothing,
+                  density: SRDensity, sums: np.ndarray, t: float) -> SRRates:
+        """The rates of SPEC §6.3 (with dissipation §7) from the force pass's sums."""
+        d = self.dimension
+        diss = self.dissipation
+        nu = state.amounts
+        n_p = state.n
+        prim, N, c = density.primitives, density.N, density.sound_speed
+        out = sums
+        dy = out[:, 4]
+        div_v = -dy / sm.y  # lab-frame divergence -(1/N) dN/dt (SPEC §7)
+        # (with dissipation the momentum and energy columns include the viscous parts)
+        rates = SRRates(dS_dt=out[:, :d] / nu[:, None], de_dt=out[:, 3] / nu, N=N,
+                        dN_dt=nu / x * dy, n=prim.n, v=prim.v, lorentz=prim.gamma, P=prim.P,
+                        w=prim.w, e=density.e, e_tilde=density.e_tilde, sound_speed=c,
+                        smoothing_length=sm.H, x=x, z=z, div_v=div_v, smoothing=sm,
+                        primitives=prim)
+        if diss is None:
+            rates.dthermal_dt = np.zeros(n_p)
+            return rates
+        alpha = state.alpha
+        rates.viscous_heating = out[:, 5] / nu
+        rates.conduction = out[:, 6] / nu
+        rates.de_dt = rates.de_dt + rates.conduction
+        rates.dthermal_dt = rates.de_dt
+        rates.alpha = alpha
+        with np.errstate(divide="ignore"):  # c = 0 (cold gas): no decay, tau = inf
+            rates.dalpha_dt = diss.alpha_rate(alpha, div_v, sm.H, c)
+        if state.entropy is not None:
+            # SPEC §7: dK/dt = (Gamma - 1) gamma n^(1 - Gamma) (de/dt - v . dS/dt)_diss, from the
+            # first law T ds = du|_n = n^(Gamma-1) dK / (Gamma - 1) and (de - v . dS)_diss = T ds
+            # / gamma per base. Only the viscous heating (>= 0 for every particle, SPEC §7) is a
+            # source, so K never decreases; the conduction, a flux with sum nu q = 0 that acts
+            # where the flow is hot (energy form), enters e alone.
+            G = self.eos.gamma
+            rates.dentropy_dt = ((G - 1.0) * prim.gamma * prim.n ** (1.0 - G)
+                                 * rates.viscous_heating)
+        return rates
 
     # ---------------------------------------------------------------- evaluation
     def evaluate(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                  thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None,
                  smoothing: Smoothing | None = None, alpha: np.ndarray | None = None,
                  entropy: np.ndarray | None = None, guess: np.ndarray | None = None,
-                 near: Smoothing | None = None) -> SRRates:
-        """Rates of change and primitives for an SR state (SPEC §6.3, with dissipation §7).
+                 near: Smoothing | None = None, t: float = 0.0) -> SRRates:
+        """Rates of change and primitives for an SR state (SPEC §6.3, with dissipation §7),
+        given as arrays (:func:`varsph.engine.evaluate`).
 
         Parameters
         ----------
@@ -1292,6 +1418,8 @@ class RelativisticFormulation:
             The smoothing of nearby positions (an integrator's previous iterate): the H solve
             reuses its neighbour lists where they hold every root
             (:func:`~varsph.smoothing.solve_smoothing_length`); the same rates to rounding.
+        t:
+            The time (the SR Lagrangian does not depend on it).
 
         With dissipation, ``dS_dt`` and ``de_dt`` include the viscous and conductive parts, and
         ``dthermal_dt`` (``= de_dt``), ``alpha``, ``dalpha_dt``, ``viscous_heating`` and
@@ -1299,77 +1427,10 @@ class RelativisticFormulation:
         :attr:`dual_energy`, ``dentropy_dt`` is set and ``primitives.form`` says which form
         recovered each particle.
         """
-        n_p = np.shape(nu)[0]
-        d = self.dimension
-        diss = self.dissipation
-        if diss is not None:
-            if alpha is None:
-                raise ConfigError("dissipation is on but no alpha (viscosity parameter) was given")
-            alpha = _per_particle("alpha", alpha, n_p)
-        entropy = self._check_entropy(entropy, n_p)
-        with threads_for(n_p):
-            pos, nu, x, z, sm, N, prim = self._densities(domain, positions, S, nu, thermal, H, x,
-                                                         smoothing, entropy, guess, near)
-            if diss is None:
-                e, et = self.energy_per_base(prim, N)
-            else:  # the state's own energy (SPEC §6.4: evolve e_tilde so the rest mass stays out)
-                et = np.array(thermal, dtype=np.float64)
-                e = self._energy_from_thermal(et)
-            Q = prim.P * x / sm.y**2  # SPEC §6.3
-            c = self.sound_speed(prim)
-            # the pair pass gathers over the smoothing's neighbour lists (sorted frame)
-            lists = sm.frame_lists(domain, pos)
-            opt = terms_option(diss)
-            props = np.empty((n_p, _TCOLUMNS))  # (the sorted frame: slot s is particle o[s])
-            props[:, _TV + d:] = 0.0  # (the velocity beyond the dimension)
-            ih, cf = gradient_factors(sm.H, self.kernel.id, d)  # 1/H, C_d / H**(d + 2)
-            # (the columns the pass reads: the others are left unwritten)
-            columns = [(_TX, x), (_TZ, z), (_TPSI, sm.psi), (_TQ, Q), (_TH, sm.H), (_TIH, ih),
-                       (_TCF, cf), (_TV, prim.v)]
-            if diss is not None:
-                if isinstance(self.eos, SRIdealGas):  # SPEC §7: u = E - 1
-                    u_cond, eps_P = prim.u, prim.n * prim.w
-                else:  # conformal: u = E = eps / n, eps = 3 P
-                    u_cond, eps_P = 3.0 * prim.P / prim.n, 4.0 * prim.P
-                columns += [(_TNU, nu), (_TN, N), (_TW, prim.w), (_TP, prim.P),
-                            (_TEPS_P, eps_P), (_TC, c), (_TU, u_cond), (_TALPHA, alpha)]
-            put_table(props, columns, sm.order)
-            del columns, ih, cf
-            par = np.array([0.0 if diss is None else diss.alpha_u])
-            out_s = np.empty((n_p, _NOUT))  # (every row is written)
-            self.force_passes += 1
-            _sr_force_pass(self.kernel.id, opt)(*lists.arrays(), props, par, out_s, d,
-                                                 n_threads())
-            del props
-            out = scatter_rows(out_s, sm.order)
-            del out_s
-        dy = out[:, 4]
-        div_v = -dy / sm.y  # lab-frame divergence -(1/N) dN/dt (SPEC §7)
-        # (with dissipation the momentum and energy columns include the viscous parts)
-        rates = SRRates(dS_dt=out[:, :d] / nu[:, None], de_dt=out[:, 3] / nu, N=N,
-                        dN_dt=nu / x * dy, n=prim.n, v=prim.v, lorentz=prim.gamma, P=prim.P,
-                        w=prim.w, e=e, e_tilde=et, sound_speed=c, smoothing_length=sm.H, x=x,
-                        z=z, div_v=div_v, smoothing=sm, primitives=prim)
-        if diss is None:
-            rates.dthermal_dt = np.zeros(n_p)
-            return rates
-        rates.viscous_heating = out[:, 5] / nu
-        rates.conduction = out[:, 6] / nu
-        rates.de_dt = rates.de_dt + rates.conduction
-        rates.dthermal_dt = rates.de_dt
-        rates.alpha = alpha
-        with np.errstate(divide="ignore"):  # c = 0 (cold gas): no decay, tau = inf
-            rates.dalpha_dt = diss.alpha_rate(alpha, div_v, sm.H, c)
-        if entropy is not None:
-            # SPEC §7: dK/dt = (Gamma - 1) gamma n^(1 - Gamma) (de/dt - v . dS/dt)_diss, from the
-            # first law T ds = du|_n = n^(Gamma-1) dK / (Gamma - 1) and (de - v . dS)_diss = T ds
-            # / gamma per base. Only the viscous heating (>= 0 for every particle, SPEC §7) is a
-            # source, so K never decreases; the conduction, a flux with sum nu q = 0 that acts
-            # where the flow is hot (energy form), enters e alone.
-            G = self.eos.gamma
-            rates.dentropy_dt = ((G - 1.0) * prim.gamma * prim.n ** (1.0 - G)
-                                 * rates.viscous_heating)
-        return rates
+        state = State(positions, S, nu, thermal, H,
+                      alpha=alpha if self.dissipation is not None else None, entropy=entropy)
+        return evaluate(self, domain, state, t, x=x, smoothing=smoothing, guess=guess,
+                        near=near)
 
     def _check_entropy(self, entropy: np.ndarray | None, n_p: int) -> np.ndarray | None:
         """The dual-energy ``K`` checked against :attr:`dual_energy` (finite, ``>= 0``)."""
@@ -1389,14 +1450,13 @@ class RelativisticFormulation:
     def _densities(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                    thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None,
                    smoothing: Smoothing | None, entropy: np.ndarray | None = None,
-                   guess: np.ndarray | None = None, near: Smoothing | None = None):
-        """Checked inputs, weights, smoothing, ``N`` and primitives: ``(pos, nu, x, z, sm, N, prim)``."""
-        pos, S, nu, K = self._check_inputs(positions, S, nu, thermal)
-        x, z, sm = self._smoothing_for(domain, pos, S, nu, K, H, x, smoothing, near)
-        self.density_evaluations += 1
-        N = nu * sm.y / x  # SPEC §6.1
-        _check_density(N)
-        return pos, nu, x, z, sm, N, self.primitives(N, S, K, entropy, guess)
+                   guess: np.ndarray | None = None, near: Smoothing | None = None,
+                   t: float = 0.0):
+        """The engine's density pass and the recovery: ``(state, x, sm, N, prim)``."""
+        state = self._check_state(State(positions, S, nu, thermal, H, entropy=entropy), False)
+        _, x, _, sm = density_pass(self, domain, state, t, x=x, smoothing=smoothing, near=near)
+        N, prim = self._recover(state, x, sm, guess)
+        return state, x, sm, N, prim
 
     def velocity(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                  thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None,
@@ -1407,8 +1467,8 @@ class RelativisticFormulation:
         Arguments as for :meth:`evaluate`. Returns ``(v, smoothing, primitives)``.
         """
         with threads_for(np.shape(nu)[0]):
-            _, _, _, _, sm, _, prim = self._densities(domain, positions, S, nu, thermal, H, x,
-                                                      smoothing, None, guess, near)
+            _, _, sm, _, prim = self._densities(domain, positions, S, nu, thermal, H, x,
+                                                smoothing, None, guess, near)
         return prim.v, sm, prim
 
     def hamiltonian(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
@@ -1425,7 +1485,8 @@ class RelativisticFormulation:
             et = _per_particle("thermal", thermal, nu.shape[0])
             return float(np.sum(nu * (self._energy_from_thermal(et) if rest_mass else et)))
         with threads_for(np.shape(nu)[0]):
-            _, nu, _, _, _, N, prim = self._densities(domain, positions, S, nu, thermal, H, x, None)
+            state, _, _, N, prim = self._densities(domain, positions, S, nu, thermal, H, x, None)
+            nu = state.amounts
         e, et = self.energy_per_base(prim, N)
         return float(np.sum(nu * (e if rest_mass else et)))
 
@@ -1547,14 +1608,143 @@ class RelativisticFormulation:
                             n_threads())
         return scatter_rows(out_s, sm.order)  # (written as bits)
 
-    def timestep(self, domain: Domain, positions: np.ndarray, rates: SRRates,
-                 courant: float = 0.3, pair_speeds: np.ndarray | None = None) -> float:
+    def cfl_timestep(self, domain: Domain, positions: np.ndarray, rates: SRRates,
+                     courant: float = 0.3, pair_speeds: np.ndarray | None = None) -> float:
         """``dt = C min_a H_a / v_dt_a`` (SPEC §8); ``C = 0.3`` by default. ``pair_speeds``:
         as for :meth:`signal_speed`."""
         if not (0.0 < courant <= 1.0):
             raise ConfigError(f"courant must be in (0, 1], got {courant!r}")
         vdt = self.signal_speed(domain, positions, rates, pair_speeds)
         return float(courant * np.min(rates.smoothing_length / vdt))
+
+    # ---------------------------------------------------------------- run hooks
+    momentum_name = "S"
+
+    @property
+    def thermal_name(self) -> str:
+        """The state's thermal variable, in messages."""
+        if self.thermal == "energy":
+            return "e_tilde" if isinstance(self.eos, SRIdealGas) else "e"
+        return "entropy constant K" if isinstance(self.eos, SRIdealGas) else "thermal variable"
+
+    def validate(self, domain: Domain, state: State) -> None:
+        """Raise :class:`StateError` naming the first bad particle (:meth:`State.validate`):
+        ``K >= 0`` (Gamma-law, ideal flow), no thermal variable (conformal, ideal flow), finite
+        energies (dissipation on)."""
+        if self.thermal == "energy":
+            rule = "finite"
+        else:
+            rule = "non-negative" if isinstance(self.eos, SRIdealGas) else "absent"
+        require_cartesian(self, domain)
+        state.validate(domain, self.thermal_name, rule, "S", "nu")
+
+    def integrator(self) -> SRLeapfrog | SRHeun:
+        """The integrator of a run (SPEC §8): the generalised leapfrog for ideal flow, Heun's
+        method in the energy form (:func:`~varsph.integrators.sr_integrator`)."""
+        return sr_integrator(self)
+
+    def timestep(self, domain: Domain, state: State, rates: SRRates, courant: float) -> float:
+        """The CFL step ``C min H / max(lambda_a + lambda_b)`` (SPEC §8, :meth:`cfl_timestep`),
+        the rate limit (:meth:`rate_limit`) and the approach limit
+        (:meth:`approach_timestep`), for the rates a step starts from."""
+        pos = state.positions
+        with threads_for(state.n):
+            speeds = self.pair_speeds(domain, pos, rates)  # (one pass for both limits)
+        dt = self.cfl_timestep(domain, pos, rates, courant, pair_speeds=speeds)
+        dt = min(dt, self.rate_limit(state, rates))
+        return min(dt, self.approach_timestep(domain, pos, rates, pair_speeds=speeds))
+
+    def rate_limit(self, state: State, rates: SRRates, fraction: float = 0.25) -> float:
+        """Largest step that changes no particle's ``S`` by more than ``fraction (|S| + w)``, its
+        energy per base by more than ``fraction (|e - 1| + |S|)`` nor (energy form) its specific
+        internal energy by more than ``fraction w`` (:meth:`_enthalpy_limit`) at the current rates.
+
+        The CFL step alone lets the first kick of a cold, ultra-relativistic collision (a wall
+        shock with ``W0 >= 100``) overshoot to an unphysical ``e < |S|``; this limit only binds
+        while the rates are large compared with the state (at the collision) and is inactive in
+        smooth flow.
+        """
+        S = np.sqrt(np.sum(state.momenta**2, axis=1))
+        dS = np.sqrt(np.sum(rates.dS_dt**2, axis=1))
+        dt = np.inf
+        with np.errstate(divide="ignore"):
+            dt = min(dt, float(np.min(fraction * (S + rates.w) / dS)))
+            if self.thermal == "energy" and rates.dthermal_dt is not None:
+                dt = min(dt, float(np.min(fraction * (np.abs(rates.e_tilde) + S)
+                                          / np.abs(rates.dthermal_dt))))
+                dt = min(dt, self._enthalpy_limit(rates, fraction))
+        return dt
+
+    def _enthalpy_limit(self, rates: SRRates, fraction: float) -> float:
+        """Largest step that changes no particle's specific internal energy ``u`` by more than
+        ``fraction w`` at the current rates: ``du = gamma (de - v . dS)`` per base where ``u`` is
+        recovered from ``e`` (the first law, SPEC §7), ``du = n**(Gamma - 1) dK / (Gamma - 1)``
+        where the dual-energy scheme recovers it from ``K`` (there ``e`` does not set ``u``, and
+        the conduction heats ``e`` alone).
+
+        At given ``e`` this bounds the relative change of ``w``, hence of ``gamma``. The ``S`` and
+        ``e`` limits allow ``|dS| ~ |S| / 4`` per step, which at ``gamma >> 1`` takes ``gamma`` to
+        ``O(1)``: a cold inflow with ``gamma = W0 >~ 150`` meeting the wall shock would be slowed
+        within a step or two, and the explicit updates of ``e`` and ``K`` overshoot to ``e < 1``.
+        With this limit it is heated and slowed over several steps (a few very short ones at the
+        first contact, where ``w = 1``). For gas at rest it is looser than the ``e`` limit.
+        """
+        q = rates.de_dt - np.sum(rates.v * rates.dS_dt, axis=1)
+        du = rates.lorentz * np.abs(q)
+        form = rates.primitives.form
+        if form is not None and rates.dentropy_dt is not None:
+            G = self.eos.gamma
+            du_K = rates.n ** (G - 1.0) * np.abs(rates.dentropy_dt) / (G - 1.0)
+            du = np.where(form == 1, du_K, du)
+        with np.errstate(divide="ignore"):
+            return float(np.min(fraction * rates.w / du))
+
+    def diagnostics(self, domain: Domain, state: State, rates: SRRates, matches: frozenset[str],
+                    exact: Callable[[], SRRates]) -> dict[str, Any]:
+        """Totals in the layout of :func:`varsph.diagnostics.totals`: ``mass = sum nu``,
+        ``momentum = sum nu S``, angular momentum ``sum nu r x S``, ``total = sum nu (e - 1)``
+        (Gamma-law; ``sum nu e`` conformal), ``kinetic = sum nu (gamma - 1)``, ``internal`` the
+        rest; their budget: all conserved (SPEC §6.2, §8)."""
+        s = state
+        r = rates if matches == MATCHES_ALL else exact()
+        # momenta and angular momenta of p = nu S (totals() with "velocities" S, "masses" nu)
+        out = totals(s.positions, s.momenta, s.amounts, np.zeros_like(s.amounts))
+        out["total"] = float(np.sum(s.amounts * r.e_tilde))  # SPEC §6.2 H, rest mass excluded
+        out["kinetic"] = float(np.sum(s.amounts * (r.lorentz - 1.0)))
+        out["internal"] = out["total"] - out["kinetic"]
+        return out
+
+    def internal_energy_of(self, domain: Domain, state: State, rates: SRRates,
+                           matches: frozenset[str], exact: Callable[[], SRRates]) -> np.ndarray:
+        """The rest-frame specific internal energy ``u`` (``w - 1`` where the EOS has none)."""
+        prim = (rates if matches == MATCHES_ALL else exact()).primitives
+        return prim.u if prim.u is not None else prim.w - 1.0
+
+    def snapshot_fields(self, state: State, rates: SRRates) -> dict[str, np.ndarray]:
+        """Per-particle arrays a snapshot stores, by GADGET/SWIFT name (``Masses`` are the
+        amounts ``nu``, ``Velocities`` the recovered three-velocities)."""
+        r, s = rates, state
+        prim = r.primitives
+        fields = {
+            "Coordinates": s.positions, "Velocities": r.v, "Masses": s.amounts, "Density": r.n,
+            "LabDensity": r.N, "InternalEnergy": prim.u if prim.u is not None else prim.w - 1.0,
+            "Pressure": r.P, "SmoothingLength": r.smoothing_length, "LorentzFactor": r.lorentz,
+            "Momentum": s.momenta, "EnergyPerBase": r.e, "Enthalpy": r.w,
+            "SoundSpeed": r.sound_speed, "VolumeWeight": r.x,
+        }
+        if prim.T is not None:
+            fields["Temperature"] = prim.T
+        return fields
+
+    @classmethod
+    def from_dict(cls, f: dict[str, Any], dimension: int) -> RelativisticFormulation:
+        """The formulation :meth:`to_dict` describes, in ``dimension`` dimensions."""
+        eos_cfg = f["eos"]
+        eos = SRIdealGas(eos_cfg["gamma"]) if f["base"] == "baryon" else ConformalGas(eos_cfg["f"])
+        diss = Dissipation(**f["dissipation"]) if f.get("dissipation") else None
+        return cls(kernel=f["kernel"], dimension=dimension, base=f["base"],
+                   reference=f["reference"], eos=eos, eta=f["eta"], h_tolerance=f["h_tolerance"],
+                   fixed_h=f["fixed_h"], dissipation=diss, dual_energy=f.get("dual_energy", 0.0))
 
     def totals(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None) -> dict:
@@ -1597,33 +1787,3 @@ def _check_density(N: np.ndarray) -> None:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise StateError(f"particle {i}: lab-frame density N is {N[i]!r} (must be finite and > 0)")
-
-
-@dataclass
-class SRState:
-    """State of an SR run (SPEC §6.4, §8): entropy form (ideal flow) or energy form. Plain arrays.
-
-    ``positions``, ``S``: ``(N, d)``; ``nu``, ``H``: ``(N,)``; ``thermal``: ``(N,)`` entropy
-    constants ``K`` (Gamma-law) or ``None`` (conformal) in the entropy form, ``e_tilde = e - 1``
-    (Gamma-law) or ``e`` (conformal) in the energy form (dissipation on). ``H`` holds the last
-    solved support radii (the next solve's starting guess, or the fixed values). ``alpha``:
-    ``(N,)`` viscosity parameters with dissipation, else ``None``. ``entropy``: ``(N,)`` entropy
-    constants ``K`` carried beside ``e_tilde`` by the dual-energy scheme
-    (:attr:`RelativisticFormulation.dual_energy`), else ``None``.
-    """
-
-    positions: np.ndarray
-    S: np.ndarray
-    nu: np.ndarray
-    thermal: np.ndarray | None
-    H: np.ndarray
-    time: float = 0.0
-    step: int = 0
-    alpha: np.ndarray | None = None
-    entropy: np.ndarray | None = None
-
-    def copy(self) -> SRState:
-        return SRState(self.positions.copy(), self.S.copy(), self.nu.copy(),
-                       None if self.thermal is None else self.thermal.copy(), self.H.copy(),
-                       self.time, self.step, None if self.alpha is None else self.alpha.copy(),
-                       None if self.entropy is None else self.entropy.copy())

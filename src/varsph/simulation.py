@@ -1,23 +1,28 @@
-"""``Simulation``: state + formulation + integrator + outputs, and the run loop."""
+"""``Simulation``: state + formulation + integrator + outputs, and the run loop, for every
+regime (the formulation says which: :class:`~varsph.newtonian.NewtonianFormulation`,
+:class:`~varsph.relativistic.RelativisticFormulation`)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
 from ._version import __version__
-from .diagnostics import DiagnosticsLog, Monitor, totals
+from .diagnostics import DiagnosticsLog, Monitor
 from .dissipation import Dissipation
-from .domain import Domain
+from .domain import Domain, geometry_from_dict
+from .engine import Formulation, formulation_from_dict
+from .eos import ConformalGas, SRIdealGas
 from .errors import ConfigError, ConservationError, ConvergenceError, StateError, VarsphError
-from .integrators import Leapfrog, cfl_timestep
+from .integrators import Integrator
 from .io import read_restart, write_snapshot
 from .loops import displaced, permute_rows_in_place
-from .newtonian import NewtonianFormulation, Rates
+from .newtonian import NewtonianFormulation
 from .progress import Progress
+from .relativistic import DUAL_ENERGY_ETA, RelativisticFormulation
 from .smoothing import resum
 from .state import State, validate_arrays
 from .threads import threads_for
@@ -57,11 +62,16 @@ def set_run_config_resolver(resolver: RunConfigResolver | None) -> None:
 
 
 class Simulation:
-    """A particle system with its formulation and time integrator.
+    """A particle system with its formulation and time integrator, in any regime.
 
-    Use :meth:`from_arrays` or a problem's ``build`` to make one. ``rates()`` evaluates the
-    current state without advancing it, ``step()`` advances one step and ``run()`` advances to a
-    time, writing snapshots and ``diagnostics.csv``.
+    Use :meth:`from_arrays` (Newtonian), :meth:`from_primitives` (special-relativistic) or a
+    problem's ``build`` to make one, or hand in a formulation and a :class:`~varsph.state.State`.
+    ``rates()`` evaluates the current state without advancing it, ``step()`` advances one step
+    and ``run()`` advances to a time, writing snapshots and ``diagnostics.csv``.
+
+    The formulation supplies the physics (its hooks, :mod:`varsph.engine`), the time step,
+    the totals and the snapshot fields; the integrator (default: the formulation's own,
+    ``formulation.integrator()``) advances the state and carries what the next step reuses.
 
     The particles are kept in the cell order of the neighbour search (``keep_cell_order``,
     default ``True``): a step after which many of them have moved out of that order puts the
@@ -72,39 +82,15 @@ class Simulation:
     the simulation from then on: keeping the order permutes its arrays in place.
     """
 
-    regime: ClassVar[str] = "newtonian"
-    """The ``regime`` of the formulation (``formulation.to_dict()["regime"]``) this class runs."""
-
-    _regimes: ClassVar[dict[str, type[Simulation]]] = {}
-    """regime -> the subclass that rebuilds its snapshots (:meth:`from_snapshot`); this class
-    rebuilds the ``"newtonian"`` ones and those of a regime not registered."""
-
-    def __init_subclass__(cls, *, regime: str | None = None, **kwargs: Any) -> None:
-        """Register a subclass that declares a ``regime`` for :meth:`from_snapshot`.
-
-        A subclass for another regime declares it, ``class RelativisticSimulation(Simulation,
-        regime="relativistic")``, and implements ``_from_restart``: :meth:`from_snapshot` then
-        rebuilds the snapshots whose formulation names that regime as that class. (The base
-        class does not import its subclasses: they register themselves.)
-        """
-        super().__init_subclass__(**kwargs)
-        if regime is not None:
-            cls.regime = regime
-            Simulation._regimes[regime] = cls
-
-    def __init__(self, domain: Domain, formulation: NewtonianFormulation, state: State, *,
-                 courant: float = 0.3, dt: float | None = None,
-                 parameters: dict[str, Any] | None = None) -> None:
-        self._setup(domain, formulation, state, Leapfrog(), courant, dt, parameters)
-        self._step: Rates | None = None
-        self._step_kind = "exact"
-        state.validate(domain, self._thermal_name)
-
-    def _setup(self, domain: Domain, formulation: Any, state: Any, integrator: Any, courant: float,
-               dt: float | None, parameters: dict[str, Any] | None) -> None:
-        """What every simulation holds, with ``courant`` and ``dt`` checked."""
+    def __init__(self, domain: Domain, formulation: Formulation, state: State, *,
+                 integrator: Integrator | None = None, courant: float = 0.3,
+                 dt: float | None = None, parameters: dict[str, Any] | None = None) -> None:
         self.domain = domain
         self.formulation = formulation
+        if state.ids is None:
+            state.ids = np.arange(state.n, dtype=np.int64)
+        else:
+            state.ids = np.asarray(state.ids, dtype=np.int64)
         self.state = state
         if not (0.0 < float(courant) <= 1.0):
             raise ConfigError(f"courant must be in (0, 1], got {courant!r}")
@@ -112,13 +98,15 @@ class Simulation:
         if dt is not None and not (float(dt) > 0.0 and np.isfinite(dt)):
             raise ConfigError(f"dt must be positive and finite, got {dt!r}")
         self.dt = None if dt is None else float(dt)
-        self.integrator = integrator
+        self.integrator: Integrator = formulation.integrator() if integrator is None else integrator
         self.parameters: dict[str, Any] = dict(parameters or {})
         self.log = DiagnosticsLog(domain.dimension)
         self.run_config: dict[str, Any] | None = None
         """The resolved configuration file contents, when built from one (stored in snapshots)."""
         self._resume: dict[str, Any] | None = None
         self._run_info: dict[str, Any] | None = None
+        formulation.validate(domain, state)
+        self.integrator.init(formulation, domain, state, state.time)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -189,8 +177,8 @@ class Simulation:
             H = _as_array("smoothing_length", smoothing_length, (n,))
             if H.shape != (n,) or not np.all(np.isfinite(H) & (H > 0)):
                 raise StateError("smoothing_length must be positive and finite, one per particle")
-        state = State(positions=np.ascontiguousarray(pos), velocities=np.ascontiguousarray(vel),
-                      masses=m, thermal=u.copy(), smoothing_length=H,
+        state = State(positions=np.ascontiguousarray(pos), momenta=np.ascontiguousarray(vel),
+                      amounts=m, thermal=u.copy(), smoothing_length=H,
                       ids=np.arange(n, dtype=np.int64),
                       alpha=None if dissipation is None else dissipation.initial_alpha(n))
         if form.thermal == "entropy":
@@ -199,33 +187,89 @@ class Simulation:
         sim = cls(domain, form, state, courant=courant, dt=dt, parameters=parameters)
         return sim
 
-    # ------------------------------------------------------------------ evaluation
-    @property
-    def _thermal_name(self) -> str:
-        return "entropy" if self.formulation.thermal == "entropy" else "internal energy"
+    @classmethod
+    def from_primitives(
+        cls,
+        positions: Any,
+        velocities: Any,
+        nu: Any,
+        *,
+        dimension: int,
+        K: Any = None,
+        box: Sequence[float] | np.ndarray | None = None,
+        periodic: bool | Sequence[bool] = False,
+        kernel: str = "M4",
+        base: str = "baryon",
+        reference: str = "base",
+        gamma: float = 5.0 / 3.0,
+        f: float | None = None,
+        eta: float | None = None,
+        smoothing_length: Any = None,
+        dissipation: Dissipation | dict[str, Any] | bool | None = None,
+        dual_energy: float | None = None,
+        courant: float = 0.3,
+        dt: float | None = None,
+        parameters: dict[str, Any] | None = None,
+    ) -> Simulation:
+        """Build a special-relativistic simulation (SPEC §6, c = 1) from positions,
+        three-velocities and base amounts.
 
-    def _evaluate(self, velocities: np.ndarray | None = None, thermal: np.ndarray | None = None,
-                  alpha: np.ndarray | None = None, smoothing=None) -> Rates:
-        """Evaluate the formulation at the current positions (other fields may be overridden)."""
-        s = self.state
-        with threads_for(s.n):
-            return self.formulation.evaluate(
-                self.domain, s.positions, s.velocities if velocities is None else velocities,
-                s.masses, s.thermal if thermal is None else thermal, s.smoothing_length,
-                smoothing=smoothing, alpha=s.alpha if alpha is None else alpha)
-
-    def _set_step_rates(self, rates: Rates | None, kind: str = "exact") -> None:
-        """Store the rates the next step starts from.
-
-        ``kind`` says what they are exact for: ``"exact"`` (the current state),
-        ``"stale_velocities"`` (positions and thermal state current, velocities changed since) or
-        ``"predicted"`` (evaluated at the predicted velocities/thermal state of the last step).
+        Parameters
+        ----------
+        positions, velocities:
+            ``(N, d)`` [length], [c]; ``|v| < 1``.
+        nu:
+            ``(N,)`` amount of the base quantity per particle (rest mass for ``base="baryon"``,
+            entropy for ``base="entropy"``), ``> 0``.
+        K:
+            ``(N,)`` entropy constants ``P = K n**Gamma`` (``base="baryon"``); ``None`` for the
+            conformal gas.
+        base, reference, gamma, f:
+            Base quantity, volume weight, adiabatic index (baryon) or the conformal ``f``.
+        dissipation:
+            ``None``/``False`` (ideal flow: generalised leapfrog), ``True`` or settings (SR
+            viscosity and conductivity, energy form, Heun's method).
+        dual_energy:
+            Threshold of the dual-energy switch (:func:`~varsph.relativistic.recover_dual`); the
+            state then also carries ``K``. ``None``: ``DUAL_ENERGY_ETA`` (1e-3) for the Gamma-law
+            gas with dissipation, off otherwise; ``0`` turns it off (energy form everywhere).
         """
-        self._step = rates
-        self._step_kind = kind
-        if rates is not None:
-            self.state.smoothing_length = rates.smoothing_length
+        domain = Domain(dimension, box=box, periodic=periodic)
+        dissipation = dissipation_settings(dissipation)
+        eos = SRIdealGas(gamma) if base == "baryon" else ConformalGas(*(() if f is None else (f,)))
+        kwargs: dict[str, Any] = {}
+        if dissipation is not None:
+            kwargs["dissipation"] = dissipation
+            if base == "baryon":
+                kwargs["dual_energy"] = DUAL_ENERGY_ETA if dual_energy is None else dual_energy
+        if dual_energy and "dual_energy" not in kwargs:
+            raise ConfigError("dual_energy needs the Gamma-law gas (base='baryon') with dissipation")
+        form = RelativisticFormulation(kernel=kernel, dimension=dimension, base=base,
+                                       reference=reference, eos=eos, eta=eta, **kwargs)
+        d = domain.dimension
+        pos = _as_array("positions", positions)
+        if d == 1 and pos.ndim == 1:
+            pos = pos[:, None]
+        n = pos.shape[0] if pos.ndim == 2 else 0
+        vel = _as_array("velocities", velocities, (n, d))
+        if d == 1 and vel.ndim == 1:
+            vel = vel[:, None]
+        nu = _as_array("nu", nu, (n,))
+        if pos.shape != (n, d) or vel.shape != (n, d) or nu.shape != (n,) or n < 1:
+            raise StateError(f"positions and velocities must be ({n}, {d}) and nu ({n},)")
+        domain.check_inside(pos)
+        Karr = None if K is None else _as_array("K", K, (n,))
+        H = (estimate_smoothing_length(domain, pos, form.eta) if smoothing_length is None
+             else _as_array("smoothing_length", smoothing_length, (n,)))
+        S, thermal, H = form.initial_conditions(domain, pos, vel, nu, Karr, H)
+        state = State(positions=np.ascontiguousarray(pos), momenta=np.ascontiguousarray(S),
+                      amounts=nu, thermal=None if thermal is None else np.ascontiguousarray(thermal),
+                      smoothing_length=H,
+                      alpha=None if dissipation is None else dissipation.initial_alpha(n),
+                      entropy=Karr.copy() if form.dual_energy > 0.0 else None)
+        return cls(domain, form, state, courant=courant, dt=dt, parameters=parameters)
 
+    # ------------------------------------------------------------------ evaluation
     keep_cell_order: bool = True
     """Keep the particles in the cell order of the neighbour search (default): after a step
     in which more than 1/8 of the particles came to lie more than 64 places from their place
@@ -240,111 +284,92 @@ class Simulation:
         """Put the particles in the cell order of the neighbour search now (``ids`` with
         them), as :meth:`step` does when they have moved out of it (:attr:`keep_cell_order`).
         Evaluates the rates if they are not at hand; nothing else changes."""
-        self._rates_for_step()
+        self._step_rates()
         self._reorder(force=True)
 
+    def _step_rates(self) -> Any:
+        """The rates the next step and its time step start from (the integrator's)."""
+        return self.integrator.step_rates(self.formulation, self.domain, self.state)
+
     def _reorder(self, force: bool = False) -> None:
-        """Put state and step rates in the frame of the step rates when it is far from the
+        """Put state and carried rates in the frame of the step rates when it is far from the
         state's order (:attr:`keep_cell_order`), or with ``force`` when it is not the same.
         The arrays are permuted in place (:func:`varsph.loops.permute_rows_in_place`: one
-        scratch array, peak memory), so arrays shared stay shared."""
-        sm = self._step.smoothing
+        scratch array, peak memory), so arrays shared stay shared. An integrator that cannot
+        permute what it carries forgets it (:meth:`~varsph.integrators.Integrator.carried_arrays`)."""
+        sm = self._step_rates().smoothing
         o = sm.order
         if force:
             if not displaced(o, 0):  # (already in the frame's order)
                 return
         elif displaced(o, _REORDER_WINDOW) * 8 <= o.size:  # (at most 1/8 of them out of it)
             return
-        permute_rows_in_place(self.state.particle_arrays() + self._step.particle_arrays(), o)
-        sm.numbered_as_frame()
-
-    def _rates_for_step(self) -> Rates:
-        """Rates the integrator's opening kick and the time step use."""
-        if self._step is None:
-            self._set_step_rates(self._evaluate(), "exact")
-        return self._step
-
-    def _check_thermal(self, values: np.ndarray | None = None, what: str = "") -> None:
-        """Raise :class:`StateError` naming the first particle with a non-positive thermal value."""
-        u = self.state.thermal if values is None else values
-        bad = ~np.isfinite(u) | (u <= 0.0)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise StateError(
-                f"particle {i}: {what}{self._thermal_name} became {u[i]!r} "
-                f"at t={self.state.time:.6g}; the time step may be too large"
-            )
+        carried = self.integrator.carried_arrays()
+        permute_rows_in_place(self.state.particle_arrays() + (carried or []), o)
+        if carried is None:
+            self.integrator.init(self.formulation, self.domain, self.state, self.state.time)
+        else:
+            sm.numbered_as_frame()
 
     def _check_finite(self) -> None:
-        """Raise :class:`StateError` naming the first particle with a non-finite position/velocity."""
+        """Raise :class:`StateError` naming the first particle with a non-finite position or
+        momentum."""
         s = self.state
-        for name, arr in (("position", s.positions), ("velocity", s.velocities)):
+        for name, arr in (("position", s.positions),
+                          (self.formulation.momentum_name, s.momenta)):
             if not np.isfinite(arr).all():
                 i = int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])
                 raise StateError(f"particle {i}: {name} became {arr[i].tolist()} at t={s.time:.6g}")
 
-    def rates(self) -> Rates:
-        """Rates for the current state, without advancing time or changing the state.
-
-        Returns an object with ``acceleration (N, d)``, ``du_dt (N)``, ``density (N)``,
-        ``pressure (N)``, ``smoothing_length (N)`` and more (see :class:`~varsph.newtonian.Rates`).
-        """
-        step = self._rates_for_step()
-        if self._step_kind == "exact":
-            return step
-        if self._step_kind == "stale_velocities":
-            # Positions, H and densities still hold: redo the velocity-dependent pair pass only.
-            exact = self._evaluate(smoothing=step.smoothing)
-            self._set_step_rates(exact, "exact")
-            return exact
-        return self._evaluate()  # after a predictor step: a full evaluation, state untouched
+    def rates(self) -> Any:
+        """Rates for the current state, without advancing time or changing the state: the
+        formulation's rates object (:class:`~varsph.newtonian.Rates`: ``acceleration (N, d)``,
+        ``du_dt``, ``density``, ``pressure``, ``smoothing_length``, ...;
+        :class:`~varsph.relativistic.SRRates`: ``dS_dt``, ``v``, ``N``, ``P``, ...)."""
+        return self.integrator.rates(self.formulation, self.domain, self.state)
 
     def invalidate(self) -> None:
         """Forget cached rates (call after changing ``state`` arrays by hand)."""
-        self._set_step_rates(None)
+        self.integrator.init(self.formulation, self.domain, self.state, self.state.time)
 
     @property
     def internal_energy(self) -> np.ndarray:
-        """Specific internal energy of each particle, ``(N,)``."""
-        step = self._rates_for_step()
-        if self._step_kind != "predicted":
-            return step.internal_energy
-        s = self.state
-        with threads_for(s.n):
-            return self.formulation.internal_energy(self.domain, s.positions, s.masses, s.thermal,
-                                                    step.smoothing)
+        """Specific internal energy of each particle, ``(N,)`` (the rest-frame one in SR)."""
+        with threads_for(self.state.n):
+            return self.formulation.internal_energy_of(self.domain, self.state, self._step_rates(),
+                                                       self.integrator.matches(), self.rates)
 
     # ------------------------------------------------------------------ stepping
     def timestep(self) -> float:
-        """The time step the next :meth:`step` takes: fixed ``dt`` or the CFL step (SPEC §8)."""
+        """The time step the next :meth:`step` takes: fixed ``dt`` or the formulation's CFL
+        step and limits (SPEC §8)."""
         if self.dt is not None:
             return self.dt
         with threads_for(self.state.n):
-            dt = cfl_timestep(self, self.courant)
+            dt = self.formulation.timestep(self.domain, self.state, self._step_rates(),
+                                           self.courant)
         if not (dt > 0.0 and np.isfinite(dt)):
             raise StateError(f"time step {dt!r} at t={self.state.time:.6g} is not positive")
         return dt
 
     def step(self, dt: float | None = None) -> float:
-        """Advance one step of ``dt`` (default :meth:`timestep`) and return the step taken."""
+        """Advance one step of ``dt`` (default :meth:`timestep`) and return the step taken; the
+        state is restored on failure."""
         if dt is None:
             dt = self.timestep()
-        # the integrator replaces the state's arrays, never writes into them: sharing them is a
+        # the integrators replace the state's arrays, never write into them: sharing them is a
         # rollback point
         saved = self.state.shallow_copy()
-        if self._step is not None:
-            # the step builds its own lists: free the last ones first (peak memory)
-            self._step.smoothing.release_lists(self.domain)
         try:
             with threads_for(self.state.n):
-                self.integrator.step(self, float(dt))
+                self.integrator.step(self.formulation, self.domain, self.state, float(dt),
+                                     self.state.time)
             self._check_finite()
         except Exception:
-            # leave the state as it was before the failed step (no half-updated arrays); the
-            # step has dropped the rates it started from (peak memory): they are evaluated
-            # again when needed
+            # leave the state as it was before the failed step (no half-updated arrays) and
+            # forget what the integrator carried (evaluated again when needed)
             self.state = saved
-            self._set_step_rates(None)
+            self.integrator.init(self.formulation, self.domain, self.state, self.state.time)
             raise
         del saved  # (the step succeeded; the reordering below writes into the state's arrays)
         if self.keep_cell_order:
@@ -362,23 +387,20 @@ class Simulation:
 
     def snapshot_fields(self) -> dict[str, np.ndarray]:
         """Per-particle arrays a snapshot stores (``PartType0``), by GADGET/SWIFT name."""
-        r = self.rates()
-        s = self.state
-        return {
-            "Coordinates": s.positions, "Velocities": s.velocities, "Masses": s.masses,
-            "Density": r.density, "InternalEnergy": r.internal_energy, "Pressure": r.pressure,
-            "SmoothingLength": r.smoothing_length, "Entropy": r.entropy, "VolumeWeight": r.x,
-            "SoundSpeed": r.sound_speed, "ThermalVariable": s.thermal,
-        }
+        return self.formulation.snapshot_fields(self.state, self.rates())
 
     def restart_arrays(self, smoothing_guess: np.ndarray) -> dict[str, np.ndarray | None]:
         """Arrays of group ``Restart``: with ``PartType0`` they determine the continuation."""
-        return {"SmoothingLength": smoothing_guess, "Alpha": self.state.alpha}
+        s = self.state
+        return {"SmoothingLength": smoothing_guess, "Momenta": s.momenta, "Thermal": s.thermal,
+                "Alpha": s.alpha, "Entropy": s.entropy}
 
     def diagnostics(self) -> dict[str, Any]:
-        """Totals of the current state (see :func:`varsph.diagnostics.totals`)."""
-        s = self.state
-        return totals(s.positions, s.velocities, s.masses, self.internal_energy)
+        """Totals of the current state (see :func:`varsph.diagnostics.totals`; the formulation
+        says what they are)."""
+        with threads_for(self.state.n):
+            return self.formulation.diagnostics(self.domain, self.state, self._step_rates(),
+                                                self.integrator.matches(), self.rates)
 
     def run(
         self,
@@ -511,8 +533,8 @@ class Simulation:
         arrays they determine the rates exactly, so a run restarted from them repeats this one.
         """
         guess = self.state.smoothing_length.copy()
-        self._set_step_rates(None)
-        self._set_step_rates(self._evaluate(), "exact")
+        self.invalidate()
+        self.rates()
         return guess
 
     def _write_snapshot(self, path: Path, index: int | None = None) -> Path:
@@ -550,12 +572,22 @@ class Simulation:
         """
         data = read_restart(path)
         cfg = data["config"]
-        domain = _domain_from_config(cfg["domain"])
-        regime = cfg["formulation"].get("regime", "newtonian")
-        # the class of the snapshot's regime (registered by __init_subclass__; varsph/__init__
-        # imports every regime's module), or ``cls`` itself when it runs that regime
-        kind = cls if cls.regime == regime else Simulation._regimes.get(regime, Simulation)
-        sim = kind._from_restart(data, domain)
+        domain = geometry_from_dict(cfg["domain"])
+        form = formulation_from_dict(cfg["formulation"], domain.dimension)
+        g, rs = data["fields"], data["restart"]
+        # (snapshots of varsph <= 0.2 kept the momenta as Velocities or S, the thermal variable
+        # of the Newtonian regime as ThermalVariable)
+        momenta = rs["Momenta"] if "Momenta" in rs else rs.get("S", g.get("Velocities"))
+        thermal = rs["Thermal"] if "Thermal" in rs else g.get("ThermalVariable")
+        state = State(positions=g["Coordinates"], momenta=np.ascontiguousarray(momenta),
+                      amounts=g["Masses"],
+                      thermal=None if thermal is None else np.ascontiguousarray(thermal),
+                      smoothing_length=rs["SmoothingLength"], ids=g["ParticleIDs"],
+                      time=data["time"], step=data["step"], alpha=rs.get("Alpha"),
+                      entropy=None if "Entropy" not in rs else np.ascontiguousarray(rs["Entropy"]))
+        integ = cfg["integrator"]
+        sim = cls(domain, form, state, courant=integ["courant"], dt=integ["dt"],
+                  parameters=cfg.get("parameters"))
         sim.run_config = cfg.get("run_config")
         sim._resume = data["run"]
         rows = None
@@ -564,25 +596,6 @@ class Simulation:
             rows = [r for r in DiagnosticsLog.read(csv_path) if r["step"] <= data["step"]]
         sim.log.restore(data["log_reference"], rows)
         return sim
-
-    @classmethod
-    def _from_restart(cls, data: dict[str, Any], domain: Domain) -> Simulation:
-        """The simulation stored in ``data`` (:func:`varsph.io.read_restart`) on ``domain``."""
-        cfg = data["config"]
-        f = cfg["formulation"]
-        diss = None if f["dissipation"] is None else Dissipation(**f["dissipation"])
-        form = NewtonianFormulation(kernel=f["kernel"], dimension=domain.dimension,
-                                    reference=f["reference"], gamma=f["gamma"], eta=f["eta"],
-                                    h_tolerance=f["h_tolerance"], fixed_h=f["fixed_h"],
-                                    dissipation=diss)
-        g, rs = data["fields"], data["restart"]
-        state = State(positions=g["Coordinates"], velocities=g["Velocities"], masses=g["Masses"],
-                      thermal=g["ThermalVariable"], smoothing_length=rs["SmoothingLength"],
-                      ids=g["ParticleIDs"], time=data["time"], step=data["step"],
-                      alpha=rs.get("Alpha"))
-        integ = cfg["integrator"]
-        return cls(domain, form, state, courant=integ["courant"], dt=integ["dt"],
-                   parameters=cfg.get("parameters"))
 
     def config(self) -> dict[str, Any]:
         """The full resolved configuration (formulation, domain, integrator, problem parameters).
@@ -622,13 +635,6 @@ def dissipation_settings(value: Dissipation | dict[str, Any] | bool | None) -> D
     return value
 
 
-def _domain_from_config(dom_cfg: dict[str, Any]) -> Domain:
-    """The :class:`Domain` described by ``Domain.to_dict()`` output."""
-    lower = np.array(dom_cfg["lower"], dtype=np.float64)
-    upper = np.array(dom_cfg["upper"], dtype=np.float64)
-    return Domain(int(dom_cfg["dimension"]), box=np.stack([lower, upper]), periodic=dom_cfg["periodic"])
-
-
 def estimate_smoothing_length(domain: Domain, positions: np.ndarray, eta: float) -> np.ndarray:
     """Starting guess ``H = eta (V / N)^(1/d)`` from the box (periodic axes) or particle extent."""
     n, d = positions.shape
@@ -655,7 +661,7 @@ def initial_entropy(domain: Domain, form: NewtonianFormulation, pos: np.ndarray,
     """
     eos = form.eos
     one = np.ones_like(m)
-    x, z = form.weights(m, one, u) if form.reference.name != "entropy" else (m, one)
+    x, z = form.reference.weights(m, one, u, form.gamma) if form.reference.name != "entropy" else (m, one)
     sm = form.smooth(domain, pos, x, z, H)
     rho = m * sm.y / x
     A = eos.entropy_from_internal_energy(rho, u)

@@ -1,4 +1,22 @@
-"""The particle state: a plain container of numpy arrays (structure of arrays)."""
+"""The particle state of every regime: a plain container of numpy arrays (structure of arrays).
+
+The state is what the integrator advances; everything else (densities, pressures, the
+relativistic primitives) is evaluated from it. Its fields are named by their role in the
+Hamiltonian, the same in every regime (SPEC §4-§6):
+
+=====================  ==========================  ==============================================
+field                  Newtonian (SPEC §4-5)       special-relativistic (SPEC §6)
+=====================  ==========================  ==============================================
+``positions``          ``r`` [length]              ``r`` [length]
+``momenta``            ``v`` (``p / m``)           ``S`` (``p / nu``) [energy per base]
+``amounts``            ``m`` [mass]                ``nu`` [base quantity]
+``thermal``            ``A`` or ``u``              ``K``, ``None``, ``e_tilde`` or ``e``
+``smoothing_length``   ``H`` [length]              ``H`` [length]
+=====================  ==========================  ==============================================
+
+``momenta`` is the canonical momentum per unit of the particle's amount, ``p_a / amount_a``: for
+the Newtonian Lagrangian ``sum m (v**2 / 2 - u)`` that is the velocity itself.
+"""
 
 from __future__ import annotations
 
@@ -9,58 +27,115 @@ import numpy as np
 from .domain import Domain
 from .errors import StateError
 
+THERMAL_RULES = ("positive", "non-negative", "finite", "absent")
+"""What :meth:`State.validate` asks of ``thermal``: ``> 0`` (Newtonian ``A`` or ``u``),
+``>= 0`` (SR entropy constants ``K``), finite (SR energies per base), or ``None`` (the ideal
+conformal gas, whose amounts are the entropy)."""
+
 
 @dataclass
 class State:
-    """Particle data. Vectors have shape ``(N, d)``, scalars ``(N,)``.
+    """Particle data. Vectors have shape ``(N, d)``, scalars ``(N,)`` (see the module's table).
 
-    ``thermal`` is the evolved thermal variable of the formulation: the entropy function ``A`` or
-    the specific internal energy ``u`` (see :attr:`varsph.reference.Reference.thermal`).
+    ``ids`` are the particles' identifiers (``None``: ``0 .. N-1`` when a simulation takes the
+    state). ``alpha`` is the per-particle viscosity parameter (``None`` without dissipation),
+    ``entropy`` the entropy constants ``K`` the SR dual-energy scheme carries beside the energy
+    (``None`` otherwise). ``time`` and ``step`` say where the run is.
     """
 
     positions: np.ndarray
-    velocities: np.ndarray
-    masses: np.ndarray
-    thermal: np.ndarray
+    momenta: np.ndarray
+    amounts: np.ndarray
+    thermal: np.ndarray | None
     smoothing_length: np.ndarray
-    ids: np.ndarray
+    ids: np.ndarray | None = None
     time: float = 0.0
     step: int = 0
     alpha: np.ndarray | None = None
     """Per-particle viscosity parameter (``None`` without dissipation)."""
+    entropy: np.ndarray | None = None
+    """SR dual-energy entropy constants ``K`` (``None`` otherwise)."""
 
     @property
     def n(self) -> int:
-        return int(self.masses.size)
+        """The number of particles."""
+        return int(np.shape(self.amounts)[0])
 
     def copy(self) -> State:
         """A deep copy."""
-        return replace(
-            self,
-            positions=self.positions.copy(),
-            velocities=self.velocities.copy(),
-            masses=self.masses.copy(),
-            thermal=self.thermal.copy(),
-            smoothing_length=self.smoothing_length.copy(),
-            ids=self.ids.copy(),
-            alpha=None if self.alpha is None else self.alpha.copy(),
-        )
+        return replace(self, **{name: None if arr is None else np.array(arr, copy=True)
+                                for name, arr in self._arrays().items()})
 
     def shallow_copy(self) -> State:
         """A copy that shares the arrays: a rollback point for code that replaces the state's
-        arrays instead of writing into them (as the Newtonian integrators do)."""
+        arrays instead of writing into them (as the integrators do)."""
         return replace(self)
+
+    def _arrays(self) -> dict[str, np.ndarray | None]:
+        return {"positions": self.positions, "momenta": self.momenta, "amounts": self.amounts,
+                "thermal": self.thermal, "smoothing_length": self.smoothing_length,
+                "ids": self.ids, "alpha": self.alpha, "entropy": self.entropy}
 
     def particle_arrays(self) -> list[np.ndarray | None]:
         """The per-particle arrays (first axis: the particle), ``ids`` included, as a
-        reordering of the particles permutes them (``alpha`` may be ``None``)."""
-        return [self.positions, self.velocities, self.masses, self.thermal,
-                self.smoothing_length, self.ids, self.alpha]
+        reordering of the particles permutes them (some may be ``None``)."""
+        return list(self._arrays().values())
 
-    def validate(self, domain: Domain, thermal_name: str = "thermal variable") -> None:
-        """Raise :class:`StateError` naming the first bad particle and value."""
-        validate_arrays(domain, self.positions, self.velocities, self.masses, self.thermal,
-                        thermal_name)
+    def validate(self, domain: Domain, thermal_name: str = "thermal variable",
+                 thermal_rule: str = "positive", momentum_name: str = "momenta",
+                 amount_name: str = "amount") -> None:
+        """Raise :class:`StateError` naming the first bad particle and value.
+
+        Shapes; finite positions, momenta; finite, positive amounts and smoothing lengths;
+        ``thermal`` as ``thermal_rule`` says (:data:`THERMAL_RULES`); positions inside the
+        periodic box. ``thermal_name``, ``momentum_name`` and ``amount_name`` name the fields in
+        messages (e.g. ``"entropy"``, ``"velocities"``,
+        ``"mass"``).
+        """
+        if thermal_rule not in THERMAL_RULES:
+            raise ValueError(f"thermal_rule must be one of {THERMAL_RULES}, got {thermal_rule!r}")
+        d = domain.dimension
+        amounts = np.asarray(self.amounts)
+        n = amounts.shape[0] if amounts.ndim == 1 else -1
+        if amounts.ndim != 1 or n < 1:
+            raise StateError(f"{amount_name} must be a non-empty 1-D array, got shape "
+                             f"{amounts.shape}")
+        for name, arr in (("positions", self.positions), (momentum_name, self.momenta)):
+            arr = np.asarray(arr)
+            if arr.shape != (n, d):
+                raise StateError(f"{name} must have shape ({n}, {d}), got {arr.shape}")
+            if not np.isfinite(arr).all():
+                i = _first(~np.isfinite(arr).all(axis=1))
+                raise StateError(f"particle {i}: {name} not finite: {arr[i].tolist()}")
+        scalars = [(amount_name, amounts), ("smoothing length", self.smoothing_length)]
+        if thermal_rule == "absent":
+            if self.thermal is not None:
+                raise StateError(f"this formulation carries no {thermal_name}; thermal must be None")
+        elif self.thermal is None:
+            raise StateError(f"{thermal_name} is missing (thermal is None)")
+        for name, arr in (("alpha", self.alpha), ("entropy", self.entropy), ("ids", self.ids),
+                          (thermal_name, self.thermal)):
+            if arr is not None and np.shape(arr) != (n,):
+                raise StateError(f"{name} must have shape ({n},), got {np.shape(arr)}")
+        if np.shape(self.smoothing_length) != (n,):
+            raise StateError(f"smoothing_length must have shape ({n},), got "
+                             f"{np.shape(self.smoothing_length)}")
+        if thermal_rule == "positive":
+            scalars.append((thermal_name, self.thermal))
+        for name, arr in scalars:
+            arr = np.asarray(arr)
+            bad = ~np.isfinite(arr) | (arr <= 0.0)
+            if bad.any():
+                i = _first(bad)
+                raise StateError(f"particle {i}: {name} must be finite and positive, got {arr[i]!r}")
+        if thermal_rule in ("non-negative", "finite"):
+            arr = np.asarray(self.thermal)
+            bad = ~np.isfinite(arr) | ((arr < 0.0) if thermal_rule == "non-negative" else False)
+            if bad.any():
+                i = _first(bad)
+                need = "finite and >= 0" if thermal_rule == "non-negative" else "finite"
+                raise StateError(f"particle {i}: {thermal_name} must be {need}, got {arr[i]!r}")
+        domain.check_inside(np.asarray(self.positions))
 
 
 def _first(mask: np.ndarray) -> int:
@@ -69,23 +144,8 @@ def _first(mask: np.ndarray) -> int:
 
 def validate_arrays(domain: Domain, positions: np.ndarray, velocities: np.ndarray,
                     masses: np.ndarray, thermal: np.ndarray, thermal_name: str) -> None:
-    """Check shapes, finiteness, positivity and periodic containment; raise :class:`StateError`."""
-    d = domain.dimension
-    n = masses.shape[0] if masses.ndim == 1 else -1
-    if masses.ndim != 1 or n < 1:
-        raise StateError(f"masses must be a non-empty 1-D array, got shape {masses.shape}")
-    for name, arr in (("positions", positions), ("velocities", velocities)):
-        if arr.shape != (n, d):
-            raise StateError(f"{name} must have shape ({n}, {d}), got {arr.shape}")
-        bad = ~np.isfinite(arr).all(axis=1)
-        if bad.any():
-            i = _first(bad)
-            raise StateError(f"particle {i}: {name} not finite: {arr[i].tolist()}")
-    if thermal.shape != (n,):
-        raise StateError(f"{thermal_name} must have shape ({n},), got {thermal.shape}")
-    for name, arr in (("mass", masses), (thermal_name, thermal)):
-        bad = ~np.isfinite(arr) | (arr <= 0.0)
-        if bad.any():
-            i = _first(bad)
-            raise StateError(f"particle {i}: {name} must be finite and positive, got {arr[i]!r}")
-    domain.check_inside(positions)
+    """Check the arrays of a Newtonian state before one is built (shapes, finiteness,
+    positivity, periodic containment; :meth:`State.validate`); raise :class:`StateError`."""
+    n = np.shape(masses)[0] if np.ndim(masses) == 1 else 0
+    State(positions, velocities, masses, thermal, np.ones(n)).validate(
+        domain, thermal_name, "positive", "velocities", "mass")

@@ -120,7 +120,7 @@ def validate_shock_tube(mode: str, out: Path) -> Section:
     xs = np.linspace(0, 1, 2001)
     ex = exact_profiles(last.parameters, xs, last.state.time)
     for ax, name, val, e in zip(axes, ("density", "velocity", "pressure"),
-                                (r.density, last.state.velocities[:, 0], r.pressure), ex, strict=True):
+                                (r.density, last.state.momenta[:, 0], r.pressure), ex, strict=True):
         ax.plot(x[sel], val[sel], ".", ms=2, label="varsph")
         ax.plot(xs, e, "k-", lw=0.8, label="exact")
         ax.set_xlabel("x")
@@ -148,8 +148,8 @@ def validate_acoustic_wave(mode: str, out: Path) -> Section:
         x0 = sim.reference_positions[sim.ids, 0]  # (by particle id)
         A, c = sim.parameters["amplitude"], 1.0
         v_ex = A * c * np.sin(2 * np.pi * x0) * np.sin(2 * np.pi * c * t_q)
-        V = sim.state.masses / sim.rates().density
-        l1 = float(np.sum(V * np.abs(sim.state.velocities[:, 0] - v_ex)) / np.sum(V))
+        V = sim.state.amounts / sim.rates().density
+        l1 = float(np.sum(V * np.abs(sim.state.momenta[:, 0] - v_ex)) / np.sum(V))
         cm, cs = measure_sound_speed(problems.get("acoustic_wave").build(n=n))
         rows.append({"n": n, "L1(v)/A": l1 / A, "c/c_s-1": cm / cs - 1, **_drifts(sim)})
     order = fitted_order(res, [r["L1(v)/A"] for r in rows])

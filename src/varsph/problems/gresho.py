@@ -51,15 +51,15 @@ def azimuthal_velocity(sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
     d = sim.domain.displacement(sim.state.positions, np.array([0.5, 0.5]))
     r = np.sqrt((d**2).sum(axis=1))
     with np.errstate(invalid="ignore", divide="ignore"):
-        vphi = np.where(r > 0, (d[:, 0] * sim.state.velocities[:, 1]
-                                - d[:, 1] * sim.state.velocities[:, 0]) / r, 0.0)
+        vphi = np.where(r > 0, (d[:, 0] * sim.state.momenta[:, 1]
+                                - d[:, 1] * sim.state.momenta[:, 0]) / r, 0.0)
     return r, vphi
 
 
 def l1_vphi(sim: Simulation) -> float:
     """``L1(v_phi) = sum V |v_phi - v_exact| / sum V`` over all particles (VALIDATION.md)."""
     r, vphi = azimuthal_velocity(sim)
-    V = sim.state.masses / sim.rates().density
+    V = sim.state.amounts / sim.rates().density
     return float(np.sum(V * np.abs(vphi - gresho_velocity(r))) / np.sum(V))
 
 

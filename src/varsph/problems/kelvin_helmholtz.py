@@ -178,8 +178,8 @@ def mode_amplitude(sim: Simulation) -> float:
     r = sim.rates()
     pos = sim.state.positions
     x, y = pos[:, 0], pos[:, 1]
-    vy = sim.state.velocities[:, 1]
-    V = sim.state.masses / r.density
+    vy = sim.state.momenta[:, 1]
+    V = sim.state.amounts / r.density
     w = V * np.where(y < 0.5, np.exp(-WAVENUMBER * np.abs(y - 0.25)),
                      np.exp(-WAVENUMBER * np.abs((1.0 - y) - 0.25)))
     d = np.sum(w)

@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from ..engine import default_eta
 from ..errors import ConfigError
 from ..exact import sedov_xi0
 from ..kernels import Kernel
-from ..newtonian import default_eta
 from ..simulation import Simulation
 from . import lattice
 from ._base import Problem, check_common, dissipation_from

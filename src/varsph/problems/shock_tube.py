@@ -157,9 +157,9 @@ def l1_errors(sim: Simulation) -> dict[str, float]:
     x = sim.state.positions[:, 0]
     sel = x < 1.0
     rho, v, P = exact_profiles(sim.parameters, x[sel], sim.state.time)
-    V = sim.state.masses[sel] / r.density[sel]
+    V = sim.state.amounts[sel] / r.density[sel]
     out = {}
-    for name, num, ex in (("rho", r.density[sel], rho), ("v", sim.state.velocities[sel, 0], v),
+    for name, num, ex in (("rho", r.density[sel], rho), ("v", sim.state.momenta[sel, 0], v),
                           ("P", r.pressure[sel], P)):
         out[name] = float(np.sum(V * np.abs(num - ex)) / np.sum(V))
     return out

@@ -93,7 +93,7 @@ def _speed(sim: Simulation) -> np.ndarray:
     p = sim.parameters
     c_out = np.sqrt(sim.formulation.gamma * p.get("P0", 2.5) / p.get("rho_outside", 1.0))
     v_adv = np.array([p.get("velocity", 0.0), p.get("velocity_y", 0.0)])
-    return np.sqrt(np.sum((sim.state.velocities - v_adv) ** 2, axis=1)) / c_out
+    return np.sqrt(np.sum((sim.state.momenta - v_adv) ** 2, axis=1)) / c_out
 
 
 def blip(sim: Simulation) -> dict[str, float]:

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..eos import ConformalGas
 from ..errors import ConfigError
-from ..relativistic_simulation import RelativisticSimulation
+from ..simulation import Simulation
 from ._base import Problem, check_common, dissipation_from
 from .acoustic_wave import fit_wave_speed
 from .sr_shock_tube import SR_COMMON, dual_energy_from
@@ -61,7 +61,7 @@ def build(p: dict[str, Any]):
         nu, K = p["rho0"] * dx, np.full(n, p["P0"] / p["rho0"] ** p["gamma"])
     else:
         nu, K = ConformalGas().entropy_density(p["T0"]) * dx, None
-    sim = RelativisticSimulation.from_primitives(
+    sim = Simulation.from_primitives(
         pos, np.zeros((n, 1)), np.full(n, nu), dimension=1, K=K, box=[1.0], periodic=True,
         kernel=p["kernel"], base=p["base"], reference=p["reference"], gamma=p["gamma"],
         eta=p["eta"], courant=p["courant"], dissipation=dissipation_from(p),

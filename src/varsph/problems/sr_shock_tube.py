@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..exact import sr_riemann_solution, sr_riemann_star
-from ..relativistic_simulation import RelativisticSimulation
+from ..simulation import Simulation
 from ._base import Problem, check_common, dissipation_from
 from .shock_tube import _segment
 
@@ -75,7 +75,7 @@ def tube(p: dict[str, Any], left: tuple[float, float, float, float],
          right: tuple[float, float, float, float], n_left: int, x0: float):
     """Build the mirrored periodic SR tube for states ``(rho, vx, vt, P)``.
 
-    Returns the :class:`~varsph.relativistic_simulation.RelativisticSimulation`.
+    Returns the :class:`~varsph.simulation.Simulation`.
     """
     d = p["dimension"]
     if d not in (1, 2):
@@ -136,7 +136,7 @@ def tube(p: dict[str, Any], left: tuple[float, float, float, float],
         vel.append(vb)
         K.append(np.full(n, P / rho**g))  # P = K n^Gamma (SPEC §6.1)
     box = np.concatenate([[2.0], width])
-    return RelativisticSimulation.from_primitives(
+    return Simulation.from_primitives(
         np.concatenate(pos), np.concatenate(vel), nu, dimension=d, K=np.concatenate(K), box=box,
         periodic=True, kernel=p["kernel"], base="baryon", reference=p["reference"], gamma=g,
         eta=p["eta"], courant=p["courant"], dissipation=dissipation_from(p),
@@ -179,7 +179,7 @@ def l1_errors(sim) -> dict[str, float]:
     p = sim.parameters
     left, right = states(p)
     sol = sr_riemann_solution(x[sel], sim.state.time, *left, *right, p["gamma"], x0=p["x0"])
-    V = sim.state.nu[sel] / r.N[sel]
+    V = sim.state.amounts[sel] / r.N[sel]
     out = {}
     for name, num, ex in (("rho", r.n[sel], sol["density"]), ("v", r.v[sel, 0], sol["velocity"]),
                           ("P", r.P[sel], sol["pressure"])):
