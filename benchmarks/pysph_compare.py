@@ -43,7 +43,7 @@ def varsph_case(pos, vel, N, H, threads):
     ``(run, ids)``, ``run()`` runs one and returns its rates, whose row ``k`` is the particle
     ``ids[k]`` of the set given."""
     from varsph import Simulation
-    from varsph.threads import set_threads
+    from varsph.engine.threads import set_threads
 
     set_threads(threads)
     sim = Simulation.from_arrays(pos, vel, 1.0 / N, 1.5, dimension=3, box=np.ones(3), periodic=True,
@@ -102,7 +102,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="write the records here")
     args = ap.parse_args(argv)
     from varsph.bench import make_box
-    from varsph.memory import manage_process_heap
+    from varsph.engine.memory import manage_process_heap
 
     manage_process_heap()  # (process-wide allocator settings, as in `varsph bench`)
 

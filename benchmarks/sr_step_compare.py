@@ -17,13 +17,14 @@ import numpy as np
 
 import varsph
 from varsph.problems import lattice
-
-try:  # (one Simulation for every regime since 0.2; the SR class of 0.1 for comparisons)
-    from varsph.relativistic_simulation import RelativisticSimulation as _SR
-except ImportError:
-    from varsph import Simulation as _SR
 from varsph.simulation import Simulation
-from varsph.threads import set_threads
+
+try:  # (one Simulation for every regime and the engine/ package since 0.2; 0.1 for comparisons)
+    from varsph.engine.threads import set_threads
+    _SR = Simulation
+except ImportError:
+    from varsph.relativistic_simulation import RelativisticSimulation as _SR
+    from varsph.threads import set_threads
 
 
 def main(n: int, d: int, base: str, repeats: int) -> None:

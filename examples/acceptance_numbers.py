@@ -15,10 +15,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from _helpers import REFERENCES, max_energy_error, random_set, reversal_error  # noqa: E402
 
 import varsph  # noqa: E402
-from varsph.kernels import KERNEL_IDS, Kernel  # noqa: E402
+from varsph.engine.kernels import KERNEL_IDS, Kernel  # noqa: E402
+from varsph.engine.smoothing import constraint_residual  # noqa: E402
 from varsph.problems.acoustic_wave import measure_sound_speed  # noqa: E402
 from varsph.problems.shock_tube import l1_errors  # noqa: E402
-from varsph.smoothing import constraint_residual  # noqa: E402
 
 
 def t1() -> float:

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import varsph
+from varsph.engine.smoothing import solve_smoothing_length
 from varsph.errors import ConfigError, ConvergenceError, StateError
-from varsph.smoothing import solve_smoothing_length
 
 
 def _lattice_1d(n=64):
@@ -159,7 +159,7 @@ def test_failed_step_leaves_the_state_unchanged():
 
 
 def test_wrap_never_returns_the_upper_corner():
-    from varsph.domain import Domain
+    from varsph.engine.geometry import Domain
 
     dom = Domain(1, box=[[0.1], [0.4]], periodic=True)
     x = np.array([[0.4 - 1e-17], [0.1 - 1e-17], [0.7], [-0.2]])
@@ -183,7 +183,7 @@ def test_keeping_the_cell_order_changes_indices_not_results():
     """``keep_cell_order`` (the default) puts the particles in the cell order of the
     neighbour search, ``ids`` with them; per particle the run is the same bit for bit as one
     in the order given."""
-    from varsph.loops import displaced
+    from varsph.engine.loops import displaced
 
     a, b = _shuffled_box(True), _shuffled_box(False)
     n = a.state.n
@@ -233,7 +233,7 @@ def test_restart_after_the_order_changed_is_bit_identical(tmp_path):
 def test_sort_particles_puts_a_state_in_cell_order_now():
     """:meth:`Simulation.sort_particles` sorts a state given in a random order at once (the
     rates then in the same order, and unchanged per particle)."""
-    from varsph.loops import displaced
+    from varsph.engine.loops import displaced
 
     sim = _shuffled_box(False)
     before = sim.rates().acceleration.copy()

@@ -8,8 +8,8 @@ import pytest
 from _helpers import REFERENCES, matrix
 
 import varsph
-from varsph.dissipation import Dissipation
 from varsph.errors import ConfigError
+from varsph.physics.dissipation import Dissipation
 
 
 def _blob(d, reference, seed=4):
@@ -82,8 +82,9 @@ def test_bad_dissipation_settings():
 
 def _variant(uniform, reference, fixed_h, dissipation, terms):
     """The ``opt`` of the force pass that the case below compiles: its terms and flags."""
-    from varsph import dissipation as pair_terms
-    from varsph import newtonian, smoothing
+    from varsph.engine import smoothing
+    from varsph.formulations import newtonian
+    from varsph.physics import dissipation as pair_terms
 
     return (getattr(pair_terms, terms) | (newtonian._MASS_WEIGHTS if reference == "mass" else 0)
             | (smoothing.NO_PSI if fixed_h else 0)
@@ -112,7 +113,7 @@ def test_force_pass_variants_equal_the_full_term(dissipation, terms, fixed_h, re
     all: a uniform fixed H; no switch) gives the rates of the full, unflagged term, whose
     left-out parts are exact zeros (and whose table columns that a variant does not read are
     left unwritten for it)."""
-    from varsph import newtonian
+    from varsph.formulations import newtonian
 
     base = _blob(3, reference)
     s = base.state

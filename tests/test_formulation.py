@@ -11,7 +11,7 @@ import pytest
 from _helpers import REFERENCES, matrix, random_set, two_particle_pair
 
 import varsph
-from varsph.smoothing import constraint_residual
+from varsph.engine.smoothing import constraint_residual
 
 DIMS = [1, 2, 3]
 
@@ -139,7 +139,7 @@ def test_step_rates_do_not_depend_on_the_thread_count():
     import numba
 
     from varsph import problems
-    from varsph.threads import n_threads, set_threads
+    from varsph.engine.threads import n_threads, set_threads
 
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("needs 2 threads")
@@ -170,7 +170,7 @@ def test_signal_speed_equals_pairwise_maximum_and_keeps_nan():
     import dataclasses
 
     from varsph import problems
-    from varsph.neighbours import brute_force_pairs
+    from varsph.engine.neighbours import brute_force_pairs
 
     sim = problems.get("kelvin_helmholtz").build(n=16)
     st = sim.state
@@ -200,9 +200,9 @@ def test_kernel_sums_with_one_weight_array_equal_two(derivatives, with_active):
     """``list_sums`` with ``x is z`` (the mass and number references: one pass for both
     weights) equals the sums of two equal arrays, to rounding; with ``active`` only those rows
     are written."""
-    from varsph.domain import Domain
-    from varsph.neighbours import NeighbourLists
-    from varsph.smoothing import list_sums
+    from varsph.engine.geometry import Domain
+    from varsph.engine.neighbours import NeighbourLists
+    from varsph.engine.smoothing import list_sums
 
     rng = np.random.default_rng(2)
     n = 600
@@ -235,9 +235,9 @@ def test_kernel_sums_with_uniform_weights_read_the_slots_own(derivatives, weight
     are differently compiled loops under fast-math flags (reassociation, contraction): bit for
     bit on one instruction set (AVX-512), not on another (AVX2), so the bound is 1e-14 of each
     column's largest value."""
-    from varsph import smoothing
-    from varsph.domain import Domain
-    from varsph.neighbours import NeighbourLists
+    from varsph.engine import smoothing
+    from varsph.engine.geometry import Domain
+    from varsph.engine.neighbours import NeighbourLists
 
     rng = np.random.default_rng(3)
     n = 500
@@ -267,7 +267,7 @@ def test_search_lists_kept_give_the_rates_of_compacted_lists(reference, d):
     ``max(H_a, H_b)``, the step's rates (acceleration, du/dt, density, H, signal speed, with
     viscosity and conduction) equal those over the compacted lists to rounding, and the pair
     list ``si``, ``sj`` and ``n_pairs`` are exactly the pairs within ``max(H_a, H_b)``."""
-    from varsph import smoothing
+    from varsph.engine import smoothing
 
     sim = random_set(d, reference, n=300, dissipation=True)
     s = sim.state
@@ -305,7 +305,7 @@ def test_h_solve_sums_are_those_at_the_returned_H(reference, d, guess):
     slots, same lists: bit for bit), for one weight array (mass) and two (energy), and the
     constraint holds to rounding. From a perturbed guess the closing pass runs over fewer than
     all slots; from the solved ``H`` it does not run."""
-    from varsph import smoothing
+    from varsph.engine import smoothing
 
     sim = random_set(d, reference, n=300)
     s, f = sim.state, sim.formulation

@@ -1,4 +1,4 @@
-"""The geometry contract of `varsph.domain` (docs/engine.md, "Geometry"): a Cartesian `Domain`
+"""The geometry contract of `varsph.engine.geometry` (docs/engine.md, "Geometry"): a Cartesian `Domain`
 is its own frame with factors exactly 1; a `MetricDomain`'s frame is the Cartesian domain of its
 box in proper lengths, in which the engine's sums equal those of that plain domain; the Milne
 factors of SPEC_MILNE §2.1 and §3.1; loud checks; descriptions that read back."""
@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from varsph.domain import Domain, MetricDomain, geometry_from_dict, milne
+from varsph.engine.geometry import Domain, MetricDomain, geometry_from_dict, milne
+from varsph.engine.kernels import Kernel
+from varsph.engine.smoothing import solve_smoothing_length
 from varsph.errors import ConfigError, StateError
-from varsph.kernels import Kernel
-from varsph.smoothing import solve_smoothing_length
 
 ETA = 2.4  # the M4 2-D default of the formulations
 
@@ -214,8 +214,8 @@ def test_the_engine_evaluates_in_the_frame_and_cartesian_formulations_refuse_met
     scaled positions (the same numbers in the same code: to rounding). The Newtonian and SR
     formulations have no metric terms, so a run of theirs refuses a metric geometry."""
     from varsph import Simulation
-    from varsph.engine import evaluate
-    from varsph.newtonian import NewtonianFormulation
+    from varsph.engine.evaluation import evaluate
+    from varsph.formulations.newtonian import NewtonianFormulation
     from varsph.state import State
 
     box = np.array([1.0, 4.0])

@@ -19,10 +19,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from varsph.dissipation import Dissipation
-from varsph.domain import Domain
-from varsph.newtonian import NewtonianFormulation
-from varsph.relativistic import DUAL_ENERGY_ETA, RelativisticFormulation
+from varsph.engine.geometry import Domain
+from varsph.formulations.newtonian import NewtonianFormulation
+from varsph.formulations.relativistic import RelativisticFormulation
+from varsph.physics.dissipation import Dissipation
+from varsph.physics.recovery import DUAL_ENERGY_ETA
 
 DATA = np.load(Path(__file__).parent / "data" / "golden_rates.npz")
 CASES = sorted({key.split("/")[0] for key in DATA.files})

@@ -6,8 +6,8 @@ import numba as nb
 import numpy as np
 import pytest
 
+from varsph.engine.kernels import KERNEL_IDS, Kernel, kernel_id, w_dwq, w_qdw
 from varsph.errors import ConfigError
-from varsph.kernels import KERNEL_IDS, Kernel, kernel_id, w_dwq, w_qdw
 
 KERNELS = list(KERNEL_IDS)
 DIMS = [1, 2, 3]

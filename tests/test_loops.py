@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from varsph.loops import displaced, permute_rows_in_place, put_table, scatter_rows, take_rows
+from varsph.engine.loops import displaced, permute_rows_in_place, put_table, scatter_rows, take_rows
 
 
 @pytest.mark.parametrize("with_order", [True, False])
@@ -69,7 +69,7 @@ def test_move_down_equals_a_copy_of_the_source(nt):
     """The parallel overlapping move (chunks at least the gap long, each chunk's tail saved
     before the next one overwrites it) equals numpy's copy of the source range, for gaps
     smaller and larger than the range and ranges at both ends of the array."""
-    from varsph.loops import _move_down, move_down
+    from varsph.engine.loops import _move_down, move_down
 
     rng = np.random.default_rng(nt)
     for _ in range(400):
@@ -120,11 +120,11 @@ def test_threads_take_the_blocks_of_a_pass_each_once():
     same code on whichever thread takes its block)."""
     import numba as nb
 
-    from varsph import loops
-    from varsph.domain import Domain
-    from varsph.neighbours import NeighbourLists, spatial_order
-    from varsph.smoothing import list_sums
-    from varsph.threads import n_threads, set_threads
+    from varsph.engine import loops
+    from varsph.engine.geometry import Domain
+    from varsph.engine.neighbours import NeighbourLists, spatial_order
+    from varsph.engine.smoothing import list_sums
+    from varsph.engine.threads import n_threads, set_threads
 
     @nb.njit(parallel=True)
     def take_all(nblk, nt):

@@ -1,14 +1,14 @@
-"""The per-build buffers kept between builds (:func:`varsph.memory.kept_buffer`) and the
-process-wide allocator settings, opt-in through :func:`varsph.memory.manage_process_heap`: the
-pinned heap thresholds (:func:`varsph.memory.pin_heap_thresholds`) and the trims of
-:func:`varsph.memory.release_free_memory`."""
+"""The per-build buffers kept between builds (:func:`varsph.engine.memory.kept_buffer`) and the
+process-wide allocator settings, opt-in through :func:`varsph.engine.memory.manage_process_heap`: the
+pinned heap thresholds (:func:`varsph.engine.memory.pin_heap_thresholds`) and the trims of
+:func:`varsph.engine.memory.release_free_memory`."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from varsph import memory
-from varsph.memory import kept_buffer
+from varsph.engine import memory
+from varsph.engine.memory import kept_buffer
 
 
 def _address(a: np.ndarray) -> int:

@@ -8,9 +8,9 @@ from _helpers import matrix
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from varsph.domain import Domain
+from varsph.engine.geometry import Domain
+from varsph.engine.neighbours import FILLS, NeighbourLists, brute_force_pairs, find_pairs
 from varsph.errors import StateError
-from varsph.neighbours import FILLS, NeighbourLists, brute_force_pairs, find_pairs
 
 
 @st.composite
@@ -126,7 +126,7 @@ def test_neighbour_lists_in_cell_order(d, periodic, threads, margin, fill):
     for any thread count."""
     import numba
 
-    from varsph.neighbours import spatial_order
+    from varsph.engine.neighbours import spatial_order
 
     rng = np.random.default_rng(7 * d + threads)
     per = [k % 2 == 0 for k in range(d)] if periodic == "mixed" else periodic
@@ -161,7 +161,7 @@ def test_neighbour_lists_are_symmetric_at_ties_across_a_periodic_boundary():
     """A lattice with the radius an exact multiple of the spacing: pairs at r = R to rounding,
     some across the periodic boundary. Each pair is in both lists or in neither (each side's
     separation rounds alike)."""
-    from varsph.neighbours import neighbour_lists
+    from varsph.engine.neighbours import neighbour_lists
 
     for d, n, R in ((1, 10, 0.3), (2, 12, 1.0 / 3.0), (3, 6, 1.0 / 3.0)):
         side = (np.arange(n) / n,) * d
@@ -175,7 +175,7 @@ def test_neighbour_lists_are_symmetric_at_ties_across_a_periodic_boundary():
 def test_cell_index_is_a_bijection_with_rows_contiguous():
     """The blocked cell numbering (rows in blocks along axis 1, a smaller last block) is a
     bijection onto 0..ncells-1 that it inverts, and a row of cells has consecutive indices."""
-    from varsph.neighbours import _YBLOCK, _cell_id, _cell_xyz
+    from varsph.engine.neighbours import _YBLOCK, _cell_id, _cell_xyz
 
     for ncell in ((5, 1, 1), (4, 7, 1), (3, 2 * _YBLOCK + 3, 4), (6, _YBLOCK, 5), (2, 1, 9)):
         nc = np.array(ncell, dtype=np.int64)
@@ -195,7 +195,7 @@ def test_cell_index_is_a_bijection_with_rows_contiguous():
 def test_neighbour_lists_over_many_row_blocks(periodic):
     """A 3-D box long along axis 1 (over two blocks of rows plus a partial one): the lists
     equal the brute-force pairs both ways, from any particle order and from cell order."""
-    from varsph.neighbours import _YBLOCK, spatial_order
+    from varsph.engine.neighbours import _YBLOCK, spatial_order
 
     rng = np.random.default_rng(3)
     per = [True, False, True] if periodic == "mixed" else periodic
@@ -216,13 +216,13 @@ def test_neighbour_lists_over_many_row_blocks(periodic):
 
 
 def test_compress_store_lists_equal_the_portable_ones():
-    """The vector fills (:func:`varsph.simd.neighbours8`, compress-store, and
-    :func:`varsph.simd.neighbours8_packed`/``neighbours8_unshifted``, packed lanes), the vector
-    compactions (:func:`varsph.simd.compress8` and ``compress8_packed``) and the portable
+    """The vector fills (:func:`varsph.engine.simd.neighbours8`, compress-store, and
+    :func:`varsph.engine.simd.neighbours8_packed`/``neighbours8_unshifted``, packed lanes), the vector
+    compactions (:func:`varsph.engine.simd.compress8` and ``compress8_packed``) and the portable
     loops give the same lists in the same order, bit for bit (on a CPU without compress-store
     too: LLVM emulates it): on a lattice with pairs at exactly r = R (across the periodic
     boundary too) and on random points with unequal radii, in 1-D to 3-D."""
-    from varsph.neighbours import spatial_order
+    from varsph.engine.neighbours import spatial_order
     rng = np.random.default_rng(11)
     cases = []
     for d, n, R in ((1, 64, 0.125), (2, 32, 0.125), (3, 16, 0.25)):  # (exact: r = R at ties)
@@ -271,8 +271,8 @@ def test_the_fill_writes_nothing_past_its_region(fill):
     before a slot whose candidates (a bound of its writes, the packed blocks' 8-entry stores
     included) might not fit, writes nothing at or past ``end`` (sentinels there stay), and the
     lists it wrote are the first ones of the full lists."""
-    from varsph import neighbours as nbm
-    from varsph.neighbours import neighbour_lists, spatial_order
+    from varsph.engine import neighbours as nbm
+    from varsph.engine.neighbours import neighbour_lists, spatial_order
 
     rng = np.random.default_rng(3)
     n = 3000
@@ -310,9 +310,9 @@ def test_wrap_flags_mark_the_slots_with_neighbours_across_the_boundary(d, period
     sums through the gather driver, which skips the minimum image there, equal the sums with
     the minimum image everywhere (all flags 1) to rounding, and differ when the boundary slots
     are flagged 0. Positions in the cell order (the one-pass fill) and not (count and write)."""
-    from varsph.domain import nearest_image
-    from varsph.neighbours import _cell_xyz, _cells, spatial_order
-    from varsph.smoothing import list_sums
+    from varsph.engine.geometry import nearest_image
+    from varsph.engine.neighbours import _cell_xyz, _cells, spatial_order
+    from varsph.engine.smoothing import list_sums
 
     rng = np.random.default_rng(d)
     n = {1: 400, 2: 2000, 3: 6000}[d]
@@ -353,7 +353,7 @@ def test_lists_from_a_given_cell_order_equal_a_fresh_binning():
     """``neighbour_lists(..., cells=cell_order(...))`` of the positions in that order equals
     the lists of a fresh binning; positions not in the cells' order, too few particles, or
     cells smaller than the radius are refused."""
-    from varsph.neighbours import cell_order, neighbour_lists
+    from varsph.engine.neighbours import cell_order, neighbour_lists
 
     rng = np.random.default_rng(4)
     n = 3000
@@ -373,10 +373,10 @@ def test_lists_from_a_given_cell_order_equal_a_fresh_binning():
 
 def test_lists_built_again_leave_the_lists_still_held_intact():
     """The lists' fill writes into the buffer kept from the last build
-    (:func:`varsph.memory.kept_buffer`) only once no lists refer to it: lists still held
+    (:func:`varsph.engine.memory.kept_buffer`) only once no lists refer to it: lists still held
     (and a view of them, and compacted lists) keep their entries through later builds, and
     a build after they are dropped reuses their memory."""
-    from varsph.neighbours import spatial_order
+    from varsph.engine.neighbours import spatial_order
 
     rng = np.random.default_rng(11)
     n = 3000

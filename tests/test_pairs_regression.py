@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from varsph.domain import Domain
-from varsph.neighbours import brute_force_pairs, find_pairs
+from varsph.engine.geometry import Domain
+from varsph.engine.neighbours import brute_force_pairs, find_pairs
 
 
 def test_missing_pairs_example():

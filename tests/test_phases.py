@@ -1,4 +1,4 @@
-"""varsph.phases: the engine's marked phases are timed only inside a recording, and each
+"""varsph.engine.phases: the engine's marked phases are timed only inside a recording, and each
 adds to every recording open."""
 
 from __future__ import annotations
@@ -7,9 +7,9 @@ import time
 
 import numpy as np
 
-from varsph import phases
-from varsph.domain import Domain
-from varsph.neighbours import NeighbourLists
+from varsph.engine import phases
+from varsph.engine.geometry import Domain
+from varsph.engine.neighbours import NeighbourLists
 
 
 @phases.timed("work")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from varsph.eos import CONFORMAL_F_DEFAULT, ConformalGas, SRIdealGas
 from varsph.errors import ConfigError, ConvergenceError, StateError
-from varsph.relativistic import (
+from varsph.physics.eos import CONFORMAL_F_DEFAULT, ConformalGas, SRIdealGas
+from varsph.physics.recovery import (
     conserved_from_primitive,
     lorentz_factor,
     recover_dual,

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from _helpers import matrix, two_particle_pair
 
-from varsph.domain import Domain
-from varsph.eos import ConformalGas, SRIdealGas
+from varsph.engine.geometry import Domain
 from varsph.errors import ConfigError, StateError
+from varsph.formulations.relativistic import RelativisticFormulation
 from varsph.integrators import SRLeapfrog
-from varsph.relativistic import RelativisticFormulation
+from varsph.physics.eos import ConformalGas, SRIdealGas
 from varsph.simulation import estimate_smoothing_length
 from varsph.state import State
 

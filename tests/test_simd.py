@@ -1,6 +1,6 @@
 """The list search's block kernels, both implementations (the hand-written IR of
-:data:`varsph.simd.VECTOR`, on any CPU: without AVX-512 LLVM emulates the compress-store, and the
-plain numba code of :data:`varsph.simd.PORTABLE`), against plain numpy and against each other
+:data:`varsph.engine.simd.VECTOR`, on any CPU: without AVX-512 LLVM emulates the compress-store, and the
+plain numba code of :data:`varsph.engine.simd.PORTABLE`), against plain numpy and against each other
 (identical neighbour lists); the choice between them; and the gather passes' tuning attribute."""
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ import numba as nb
 import numpy as np
 import pytest
 
-from varsph import simd
-from varsph.domain import Domain
-from varsph.neighbours import neighbour_lists, spatial_order
-from varsph.simd import GATHER_TUNING, WIDE_GATHER_TUNING, wide_vectors
+from varsph.engine import simd
+from varsph.engine.geometry import Domain
+from varsph.engine.neighbours import neighbour_lists, spatial_order
+from varsph.engine.simd import GATHER_TUNING, WIDE_GATHER_TUNING, wide_vectors
 
 _PROBLEMS = {name: simd.vector_problem(name) for name in simd.Kernels._fields}
 """Why each vector kernel cannot be used here (None: it can)."""
@@ -270,8 +270,8 @@ def test_both_implementations_give_identical_neighbour_lists(d, periodic):
     """On random sets (1-D/2-D/3-D, periodic and open, on a grid with exact ties and uniform),
     the lists written through the vector and the portable kernels, each way the production
     fill writes them, are bit-identical, equal numpy's test in the same order and, as sets,
-    the production lists (:func:`varsph.neighbours.neighbour_lists`, which runs the kernels
-    :data:`varsph.simd.KERNELS`); their compactions to a smaller radius through either
+    the production lists (:func:`varsph.engine.neighbours.neighbour_lists`, which runs the kernels
+    :data:`varsph.engine.simd.KERNELS`); their compactions to a smaller radius through either
     implementation's compress kernels are bit-identical too."""
     impls = ["portable"] + (["vector"] if _vector_builds() else [])
     for seed, ties in ((d, True), (10 + d, False)):
@@ -375,7 +375,7 @@ def test_a_recorded_choice_is_taken_without_a_probe(tmp_path):
 
 
 def test_the_key_holds_what_decides_the_outcome():
-    """:func:`varsph.simd.probe_key` of this process: the versions, the CPU, its features as
+    """:func:`varsph.engine.simd.probe_key` of this process: the versions, the CPU, its features as
     the IR is compiled for them, this module's source (nothing unknown)."""
     key = simd.probe_key()
     assert key["numba"] == nb.__version__ and key["features"] == simd._target_feature_string()
@@ -451,7 +451,7 @@ def test_a_later_import_takes_the_record():
                for f in os.listdir(os.path.dirname(path)))
     with open(path, encoding="utf-8") as f:
         assert simd.probe_key() in [e["key"] for e in json.load(f)["entries"]]
-    code = ("import warnings; warnings.simplefilter('ignore'); from varsph import simd; "
+    code = ("import warnings; warnings.simplefilter('ignore'); from varsph.engine import simd; "
             "probes = [n for n in dir(simd) if n.startswith('_probe_') "
             "and hasattr(getattr(simd, n), 'signatures')]; "
             "assert len(probes) == 7, probes; "
@@ -465,7 +465,7 @@ def test_a_later_import_takes_the_record():
 def test_the_environment_variable_selects_the_portable_kernels():
     """``VARSPH_PORTABLE_SIMD=1`` at import: the module's names, and so the list search's, are
     the portable kernels; unset or ``0``: the vector ones where they build (this process)."""
-    code = ("from varsph import neighbours, simd; "
+    code = ("from varsph.engine import neighbours, simd; "
             "assert simd.KERNELS == simd.PORTABLE and set(simd.FALLBACK) == set(simd.Kernels._fields); "
             "assert neighbours.neighbours8 is simd.PORTABLE.neighbours8")
     env = dict(os.environ, VARSPH_PORTABLE_SIMD="1")
@@ -505,10 +505,10 @@ def _tuned_gather(term, tune):
 @pytest.mark.parametrize(("term", "tuning"), [(_plain_term, GATHER_TUNING),
                                               (_wide_term, WIDE_GATHER_TUNING)])
 def test_tune_gathers_sets_the_tuning_of_its_loop_only(impl, term, tuning):
-    """On x86 the parallel loop that calls the vector :func:`varsph.simd.tune_gathers` is
-    compiled with the target's features plus :data:`varsph.simd.GATHER_TUNING` (the one
-    ``target-features`` value of its IR), or :data:`varsph.simd.WIDE_GATHER_TUNING` for a term
-    marked with :func:`varsph.simd.wide_vectors`, and computes the same sums; elsewhere, and
+    """On x86 the parallel loop that calls the vector :func:`varsph.engine.simd.tune_gathers` is
+    compiled with the target's features plus :data:`varsph.engine.simd.GATHER_TUNING` (the one
+    ``target-features`` value of its IR), or :data:`varsph.engine.simd.WIDE_GATHER_TUNING` for a term
+    marked with :func:`varsph.engine.simd.wide_vectors`, and computes the same sums; elsewhere, and
     with the portable one, nothing is added."""
     if impl == "vector" and not _vector_builds(["tune_gathers"]):
         pytest.skip(f"the vector tuning does not build here: {_PROBLEMS['tune_gathers']}")

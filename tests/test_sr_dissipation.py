@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 from test_relativistic import sr_random_set
 
-from varsph.dissipation import Dissipation, dissipation_pair, sr_dissipation_pair
-from varsph.domain import Domain
-from varsph.engine import evaluate
-from varsph.eos import SRIdealGas
+from varsph.engine.evaluation import evaluate
+from varsph.engine.geometry import Domain
+from varsph.engine.kernels import kernel_F
 from varsph.errors import ConfigError
+from varsph.formulations.relativistic import RelativisticFormulation
 from varsph.integrators import SRHeun, SRLeapfrog, sr_integrator
-from varsph.kernels import kernel_F
-from varsph.relativistic import RelativisticFormulation
+from varsph.physics.dissipation import Dissipation, dissipation_pair, sr_dissipation_pair
+from varsph.physics.eos import SRIdealGas
 from varsph.state import State
 
 NO_DISSIPATION = Dissipation(alpha_min=0.0, alpha_max=0.0, switch=False, alpha_u=0.0)
@@ -144,7 +144,7 @@ def test_energy_weight_in_the_energy_form():
 def test_energy_recovery_at_rest_and_cold():
     """Energy-form recovery of states at rest (f(P_hi) = 0 analytically) and of cold moving gas
     (f(0) = 0): a bracket end off by rounding is accepted as the root (SPEC §6.4)."""
-    from varsph.relativistic import conserved_from_primitive, recover_energy
+    from varsph.physics.recovery import conserved_from_primitive, recover_energy
 
     rng = np.random.default_rng(0)
     m = 2000

@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 
 from varsph import bench
-from varsph.domain import Domain
-from varsph.eos import ConformalGas, SRIdealGas
+from varsph.engine.geometry import Domain
+from varsph.engine.kernels import Kernel
+from varsph.engine.smoothing import solve_smoothing_length
+from varsph.formulations.relativistic import RelativisticFormulation
 from varsph.integrators import SRLeapfrog
-from varsph.kernels import Kernel
-from varsph.relativistic import RelativisticFormulation, conserved_from_primitive, recover_entropy
+from varsph.physics.eos import ConformalGas, SRIdealGas
+from varsph.physics.recovery import conserved_from_primitive, recover_entropy
 from varsph.simulation import Simulation
-from varsph.smoothing import solve_smoothing_length
 
 ETA = RelativisticFormulation(kernel="M4", dimension=2).eta
 

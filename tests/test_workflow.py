@@ -17,8 +17,8 @@ from hypothesis import strategies as st
 
 import varsph
 import varsph.diagnostics
+import varsph.formulations.newtonian
 import varsph.io
-import varsph.newtonian
 import varsph.plotting
 from varsph import config, problems
 from varsph.cli import main
@@ -212,7 +212,7 @@ def test_cli_restart_continues_and_refuses_physics_changes(tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- monitor, failures
 
-class _ThirdLawBroken(varsph.newtonian.NewtonianFormulation):
+class _ThirdLawBroken(varsph.formulations.newtonian.NewtonianFormulation):
     """A formulation whose forces on every other particle are weakened by 10 %: the pair
     forces no longer cancel (Newton's third law broken), so the total momentum drifts. (Through
     the public constructor, ``Simulation(domain, formulation, state)``, and the engine's

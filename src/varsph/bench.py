@@ -14,7 +14,7 @@ Mode ``"equal"`` is the equal-work comparison with other codes (``benchmarks/pys
 fixed ``H``, one neighbour search (cell grid), one density pass and one force pass (ideal gas with Monaghan
 viscosity, no conduction, no switch) per evaluation, fixed time step.
 
-Per-phase times come from the phases the engine marks (:mod:`varsph.phases`: ``neighbours``:
+Per-phase times come from the phases the engine marks (:mod:`varsph.engine.phases`: ``neighbours``:
 spatial sort, pair search and neighbour lists; ``smoothing``: the kernel sums of the H solve and
 the density; ``force``: the force pass; ``timestep``: the signal-speed pass), recorded while the
 timed steps run; ``other`` is the rest of the step (EOS, integrator, numpy work). ``pairs`` counts the
@@ -42,12 +42,12 @@ from typing import Any
 import numpy as np
 
 from ._version import __version__
-from .engine import evaluate
-from .memory import manage_process_heap
-from .phases import recording
+from .engine.evaluation import evaluate
+from .engine.memory import manage_process_heap
+from .engine.phases import recording
+from .engine.threads import set_threads
 from .problems import lattice
 from .simulation import Simulation
-from .threads import set_threads
 
 PHASES = ("neighbours", "smoothing", "force", "timestep", "other")
 """Phase names of a record's ``phases`` (seconds per step, medians over the timed steps)."""

@@ -14,8 +14,8 @@ from pathlib import Path
 
 from . import config, problems
 from ._version import __version__
+from .engine.memory import manage_process_heap
 from .errors import ConfigError, VarsphError
-from .memory import manage_process_heap
 from .simulation import Simulation
 
 # plotting, validate and bench are imported inside the commands that use them (start-up time,

@@ -9,13 +9,13 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from .domain import Domain
-from .engine import evaluate
+from .engine.evaluation import evaluate
+from .engine.geometry import Domain
 from .errors import ConfigError, ConvergenceError, StateError
 from .state import State
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .relativistic import RelativisticFormulation, SRRates
+    from .formulations.relativistic import RelativisticFormulation, SRRates
 
 
 MATCHES_ALL = frozenset({"positions", "momenta", "thermal"})
@@ -278,7 +278,7 @@ class SRLeapfrog(_SRCarry):
     warm:
         Start each iterate's primitive recovery from the last iterate's ``U`` and run each
         drift iterate's H solve on the last one's neighbour lists (where they hold every
-        root; see :func:`~varsph.smoothing.solve_smoothing_length`). The same step to rounding;
+        root; see :func:`~varsph.engine.smoothing.solve_smoothing_length`). The same step to rounding;
         ``False`` evaluates every iterate from scratch (for comparisons).
     """
 
@@ -330,7 +330,7 @@ class SRLeapfrog(_SRCarry):
         """Advance ``state`` (a :class:`~varsph.state.State`) by ``dt`` in place (from time
         ``t``, default ``state.time``; the SR Lagrangian does not depend on it).
 
-        ``form`` is a :class:`~varsph.relativistic.RelativisticFormulation`. Returns the rates
+        ``form`` is a :class:`~varsph.formulations.relativistic.RelativisticFormulation`. Returns the rates
         at ``(r^{n+1}, S')`` (their ``dS_dt`` made the closing half-kick).
         """
         if not (dt > 0.0 and np.isfinite(dt)):
@@ -405,11 +405,11 @@ class SRHeun(_SRCarry):
 
     where the positions drift with the recovered velocities of each stage and are wrapped into
     periodic boxes, and ``alpha`` is clipped to ``[alpha_min, alpha_max]`` after each stage
-    (:meth:`~varsph.dissipation.Dissipation.clip`). ``sum nu dS/dt = sum nu de/dt = 0`` to rounding
+    (:meth:`~varsph.physics.dissipation.Dissipation.clip`). ``sum nu dS/dt = sum nu de/dt = 0`` to rounding
     at every stage (antisymmetric pair terms), so ``sum nu S`` and ``sum nu e`` are conserved to
     rounding (SPEC §8). Second order, neither symplectic nor reversible.
 
-    With the dual-energy scheme (``state.entropy`` set, :attr:`~varsph.relativistic.
+    With the dual-energy scheme (``state.entropy`` set, :attr:`~varsph.formulations.relativistic.
     RelativisticFormulation.dual_energy` > 0) the entropy constants ``K`` are a further stage
     variable with the rate ``dK/dt >= 0`` of the viscous heating (SPEC §7); being averaged with
     non-negative weights, ``K`` never decreases. ``S`` and ``e_tilde`` are advanced as without it.

@@ -17,9 +17,9 @@ import numpy as np
 
 from . import problems
 from .diagnostics import DiagnosticsLog
+from .engine.kernels import kernel_all, kernel_id
 from .errors import ConfigError, unknown_name
 from .io import Snapshot, load
-from .kernels import kernel_all, kernel_id
 
 if TYPE_CHECKING:  # pragma: no cover
     from .simulation import Simulation

@@ -1,6 +1,6 @@
 """``Simulation``: state + formulation + integrator + outputs, and the run loop, for every
-regime (the formulation says which: :class:`~varsph.newtonian.NewtonianFormulation`,
-:class:`~varsph.relativistic.RelativisticFormulation`)."""
+regime (the formulation says which: :class:`~varsph.formulations.newtonian.NewtonianFormulation`,
+:class:`~varsph.formulations.relativistic.RelativisticFormulation`)."""
 
 from __future__ import annotations
 
@@ -12,20 +12,21 @@ import numpy as np
 
 from ._version import __version__
 from .diagnostics import DiagnosticsLog, Monitor
-from .dissipation import Dissipation
-from .domain import Domain, geometry_from_dict
-from .engine import Formulation, formulation_from_dict
-from .eos import ConformalGas, SRIdealGas
+from .engine.evaluation import Formulation, formulation_from_dict
+from .engine.geometry import Domain, geometry_from_dict
+from .engine.loops import displaced, permute_rows_in_place
+from .engine.smoothing import resum
+from .engine.threads import threads_for
 from .errors import ConfigError, ConservationError, ConvergenceError, StateError, VarsphError
+from .formulations.newtonian import NewtonianFormulation
+from .formulations.relativistic import RelativisticFormulation
 from .integrators import Integrator
 from .io import read_restart, write_snapshot
-from .loops import displaced, permute_rows_in_place
-from .newtonian import NewtonianFormulation
+from .physics.dissipation import Dissipation
+from .physics.eos import ConformalGas, SRIdealGas
+from .physics.recovery import DUAL_ENERGY_ETA
 from .progress import Progress
-from .relativistic import DUAL_ENERGY_ETA, RelativisticFormulation
-from .smoothing import resum
 from .state import State, validate_arrays
-from .threads import threads_for
 
 
 def _as_array(name: str, value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
@@ -69,7 +70,7 @@ class Simulation:
     ``rates()`` evaluates the current state without advancing it, ``step()`` advances one step
     and ``run()`` advances to a time, writing snapshots and ``diagnostics.csv``.
 
-    The formulation supplies the physics (its hooks, :mod:`varsph.engine`), the time step,
+    The formulation supplies the physics (its hooks, :mod:`varsph.engine.evaluation`), the time step,
     the totals and the snapshot fields; the integrator (default: the formulation's own,
     ``formulation.integrator()``) advances the state and carries what the next step reuses.
 
@@ -143,12 +144,12 @@ class Simulation:
         dimension:
             1, 2 or 3.
         box, periodic:
-            Domain (see :class:`~varsph.domain.Domain`).
+            Domain (see :class:`~varsph.engine.geometry.Domain`).
         kernel, reference, gamma, eta, fixed_h, h_tolerance:
-            Formulation (see :class:`~varsph.newtonian.NewtonianFormulation`).
+            Formulation (see :class:`~varsph.formulations.newtonian.NewtonianFormulation`).
         dissipation:
             Artificial viscosity and conductivity: ``None``/``False`` (off), ``True`` (defaults),
-            a dict of :class:`~varsph.dissipation.Dissipation` fields, or an instance.
+            a dict of :class:`~varsph.physics.dissipation.Dissipation` fields, or an instance.
         smoothing_length:
             ``(N,)`` support radii: the starting guess of the H solve, or the fixed values with
             ``fixed_h=True``. ``None`` estimates them from the mean particle volume.
@@ -230,7 +231,7 @@ class Simulation:
             ``None``/``False`` (ideal flow: generalised leapfrog), ``True`` or settings (SR
             viscosity and conductivity, energy form, Heun's method).
         dual_energy:
-            Threshold of the dual-energy switch (:func:`~varsph.relativistic.recover_dual`); the
+            Threshold of the dual-energy switch (:func:`~varsph.physics.recovery.recover_dual`); the
             state then also carries ``K``. ``None``: ``DUAL_ENERGY_ETA`` (1e-3) for the Gamma-law
             gas with dissipation, off otherwise; ``0`` turns it off (energy form everywhere).
         """
@@ -294,7 +295,7 @@ class Simulation:
     def _reorder(self, force: bool = False) -> None:
         """Put state and carried rates in the frame of the step rates when it is far from the
         state's order (:attr:`keep_cell_order`), or with ``force`` when it is not the same.
-        The arrays are permuted in place (:func:`varsph.loops.permute_rows_in_place`: one
+        The arrays are permuted in place (:func:`varsph.engine.loops.permute_rows_in_place`: one
         scratch array, peak memory), so arrays shared stay shared. An integrator that cannot
         permute what it carries forgets it (:meth:`~varsph.integrators.Integrator.carried_arrays`)."""
         sm = self._step_rates().smoothing
@@ -323,9 +324,9 @@ class Simulation:
 
     def rates(self) -> Any:
         """Rates for the current state, without advancing time or changing the state: the
-        formulation's rates object (:class:`~varsph.newtonian.Rates`: ``acceleration (N, d)``,
+        formulation's rates object (:class:`~varsph.formulations.newtonian.Rates`: ``acceleration (N, d)``,
         ``du_dt``, ``density``, ``pressure``, ``smoothing_length``, ...;
-        :class:`~varsph.relativistic.SRRates`: ``dS_dt``, ``v``, ``N``, ``P``, ...)."""
+        :class:`~varsph.formulations.relativistic.SRRates`: ``dS_dt``, ``v``, ``N``, ``P``, ...)."""
         return self.integrator.rates(self.formulation, self.domain, self.state)
 
     def invalidate(self) -> None:

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .domain import Domain
+from .engine.geometry import Domain
 from .errors import StateError
 
 THERMAL_RULES = ("positive", "non-negative", "finite", "absent")

@@ -6,8 +6,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from ..dissipation import Dissipation
 from ..errors import ConfigError, unknown_name
+from ..physics.dissipation import Dissipation
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..simulation import Simulation

@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from ..engine import default_eta
+from ..engine.evaluation import default_eta
+from ..engine.kernels import Kernel
 from ..errors import ConfigError
 from ..exact import sedov_xi0
-from ..kernels import Kernel
 from ..simulation import Simulation
 from . import lattice
 from ._base import Problem, check_common, dissipation_from

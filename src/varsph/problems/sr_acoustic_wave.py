@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from ..eos import ConformalGas
 from ..errors import ConfigError
+from ..physics.eos import ConformalGas
 from ..simulation import Simulation
 from ._base import Problem, check_common, dissipation_from
 from .acoustic_wave import fit_wave_speed

@@ -25,33 +25,30 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from .diagnostics import totals
-from .dissipation import DISSIPATIVE, IDEAL, TERMS, Dissipation, dissipation_pair, terms_option
-from .domain import Domain
-from .engine import ForceTable, Formulation, evaluate, require_cartesian
-from .eos import IdealGas
-from .errors import ConfigError, StateError
-from .integrators import Leapfrog
-from .kernels import gradient_factors, w_dwq_iq
-from .loops import FAST, float_bits, gather_with, put_table, scatter_rows, uniform
-from .neighbours import NeighbourLists
-from .phases import phase
-from .reference import Reference, get_reference
-from .simd import wide_vectors
-from .smoothing import EQUAL_H, NO_PSI, Smoothing, resum
-from .state import State
-from .threads import n_threads
-
-
-@nb.njit(cache=True, inline="always")
-def ideal_pair(F_a, F_b, x_a, x_b, z_a, z_b, psi_a, psi_b, Q_a, Q_b):
-    """SPEC §5 for one pair: ``(g_a, g_b, sp)`` with ``g_a = (x_b - z_b psi_a) F(r, H_a)``,
-    force on ``a`` ``-sp r_ab`` (``sp = Q_a g_a + Q_b g_b``) and ``dy_a/dt = g_a v_ab . r_ab``
-    (``sp``, not ``s``: in the gather terms ``s`` is the slot)."""
-    g_a = (x_b - z_b * psi_a) * F_a
-    g_b = (x_a - z_a * psi_b) * F_b
-    return g_a, g_b, Q_a * g_a + Q_b * g_b
-
+from ..diagnostics import totals
+from ..engine.evaluation import ForceTable, Formulation, evaluate, require_cartesian
+from ..engine.geometry import Domain
+from ..engine.kernels import gradient_factors, w_dwq_iq
+from ..engine.loops import FAST, float_bits, gather_with, put_table, scatter_rows, uniform
+from ..engine.neighbours import NeighbourLists
+from ..engine.phases import phase
+from ..engine.simd import wide_vectors
+from ..engine.smoothing import EQUAL_H, NO_PSI, Smoothing, resum
+from ..engine.threads import n_threads
+from ..errors import ConfigError, StateError
+from ..integrators import Leapfrog
+from ..physics.dissipation import (
+    DISSIPATIVE,
+    IDEAL,
+    TERMS,
+    Dissipation,
+    dissipation_pair,
+    terms_option,
+)
+from ..physics.eos import IdealGas
+from ..physics.reference import Reference, get_reference
+from ..physics.variational import ideal_pair
+from ..state import State
 
 # Columns of the table of the force pass (:func:`force_gather_term`), one row per slot of the
 # sorted frame. Plain module-level ints: numba reads them as compile-time constants, so a
@@ -71,10 +68,10 @@ _COL_PRESSURE_FACTOR = 4
 _COL_H = 5
 """``H_a``, the support radius (SPEC §2)."""
 _COL_INV_H = 6
-"""``1 / H_a``: ``q = r / H`` without a division (:func:`varsph.kernels.gradient_factors`)."""
+"""``1 / H_a``: ``q = r / H`` without a division (:func:`varsph.engine.kernels.gradient_factors`)."""
 _COL_GRADIENT_NORM = 7
 """``C_d / H_a**(d+2)``, the factor of ``F(r, H_a)`` (SPEC §2;
-:func:`varsph.kernels.gradient_factors`)."""
+:func:`varsph.engine.kernels.gradient_factors`)."""
 _COL_DENSITY = 8
 """``rho_a = m_a y_a / x_a`` (SPEC §5), for the pair mean ``rho_ab`` of the dissipation (§7)."""
 _COL_SOUND_SPEED = 9
@@ -111,8 +108,8 @@ _SIGNAL_COLUMNS = _SIG_VELOCITY + 3
 
 
 _MASS_WEIGHTS = 4
-"""Flag of ``opt`` (beside ``TERMS`` of :mod:`varsph.dissipation` and ``NO_PSI``, ``EQUAL_H``
-of :mod:`varsph.smoothing`): the weights are the masses (``x = z = m``, the mass
+"""Flag of ``opt`` (beside ``TERMS`` of :mod:`varsph.physics.dissipation` and ``NO_PSI``, ``EQUAL_H``
+of :mod:`varsph.engine.smoothing`): the weights are the masses (``x = z = m``, the mass
 reference), so the table's ``x`` and ``z`` columns are not read."""
 _EQUAL_ALPHA = 32
 """Flag of ``opt``: every particle has the same viscosity parameter (no switch), so
@@ -122,9 +119,9 @@ _EQUAL_ALPHA = 32
 @wide_vectors  # (8 lanes with AVX-512; measurements: docs/engine.md#wide-vectors-for-the-force-pass)
 @nb.njit(inline="always")
 def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
-    """The step's pair term, gather form (contract of :func:`varsph.loops.gather_with`).
+    """The step's pair term, gather form (contract of :func:`varsph.engine.loops.gather_with`).
 
-    The physics is :func:`ideal_pair` and :func:`varsph.dissipation.dissipation_pair` for the
+    The physics is :func:`ideal_pair` and :func:`varsph.physics.dissipation.dissipation_pair` for the
     pair ``a = s``, ``b = t`` (together, so that the kernel factors and ``v_ab . r_ab`` are
     computed once), added to ``a`` only: ``m dv/dt`` (acc 0-2, ideal SPEC §5 plus viscous),
     ``dy/dt`` (3), ``m du/dt`` from viscosity (4) and conduction (5) (SPEC §7, ``par[0]`` the
@@ -204,7 +201,7 @@ def _force_pass(kid: int, d: int, opt: int = DISSIPATIVE):
 def signal_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """``v_dt = c_a + c_b - 3 min(0, v_ab . e_ab)`` over pairs within ``max(H_a, H_b)`` (SPEC
     §8), the maximum kept (gather form; columns: sound speed, H, velocity), as the bits of
-    the float (:func:`varsph.loops.float_bits`; the pass's output is read as float64)."""
+    the float (:func:`varsph.engine.loops.float_bits`; the pass's output is read as float64)."""
     cv = _SIG_VELOCITY
     vr = ((props[s, cv] - props[t, cv]) * dx + (props[s, cv + 1] - props[t, cv + 1]) * dy
           + (props[s, cv + 2] - props[t, cv + 2]) * dz)
@@ -285,7 +282,7 @@ class NewtonianFormulation(Formulation):
 
     The state's ``momenta`` are the velocities, its ``amounts`` the masses and its
     ``thermal`` the entropy function ``A`` or the specific internal energy ``u``
-    (:attr:`thermal`). :func:`varsph.engine.evaluate` evaluates it through its hooks.
+    (:attr:`thermal`). :func:`varsph.engine.evaluation.evaluate` evaluates it through its hooks.
 
     Parameters
     ----------
@@ -305,7 +302,7 @@ class NewtonianFormulation(Formulation):
     fixed_h:
         Keep ``H`` fixed (no solve; ``Omega = 1``, ``psi = 0``).
     dissipation:
-        :class:`~varsph.dissipation.Dissipation` settings, or ``None`` for ideal flow.
+        :class:`~varsph.physics.dissipation.Dissipation` settings, or ``None`` for ideal flow.
     """
 
     regime = "newtonian"
@@ -444,7 +441,7 @@ class NewtonianFormulation(Formulation):
                  masses: np.ndarray, thermal: np.ndarray, H: np.ndarray,
                  x: np.ndarray | None = None, smoothing: Smoothing | None = None,
                  alpha: np.ndarray | None = None, t: float = 0.0) -> Rates:
-        """Rates of change for a state given as arrays (:func:`varsph.engine.evaluate`).
+        """Rates of change for a state given as arrays (:func:`varsph.engine.evaluation.evaluate`).
 
         ``x`` overrides the volume weights (frozen weights). ``smoothing`` reuses the result of an
         earlier smoothing pass for the same positions and weights (only velocities changed).

@@ -225,7 +225,7 @@ def _packed_lanes() -> ir.Constant:
 
 def _packed_row(context, builder, mask):
     """IR: the row of :func:`_packed_lanes` for the 8-bit ``mask`` (an i64)."""
-    table = context.insert_unique_const(builder.module, "varsph.simd.packed_lanes",
+    table = context.insert_unique_const(builder.module, "varsph.engine.simd.packed_lanes",
                                         _packed_lanes())
     table.align = 32
     row = builder.load(builder.gep(table, [ir.Constant(ir.IntType(64), 0), mask]))
@@ -825,7 +825,7 @@ def select_kernels(forced: bool = False,
         when = ("" if recorded is None else
                 f" (recorded by an earlier probe in {os.fspath(cache_path)}; delete it to probe "
                 f"again)")
-        warnings.warn(f"varsph.simd: the hand-written vector code does not build or differs "
+        warnings.warn(f"varsph.engine.simd: the hand-written vector code does not build or differs "
                       f"with this numba/llvmlite (numba {nb.__version__}); the portable code is "
                       f"used for {', '.join(fallback)} (the same results, slower): "
                       f"{'; '.join(sorted(set(fallback.values())))}{when}", RuntimeWarning,

@@ -32,15 +32,15 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .domain import Domain
-from .errors import ConfigError
+from ..errors import ConfigError
+from ..state import State
+from .geometry import Domain
 from .kernels import H_OVER_HDA, Kernel
 from .loops import put_table, scatter_rows
 from .memory import release_free_memory
 from .neighbours import NeighbourLists
 from .phases import phase
 from .smoothing import Smoothing, check_settings, fixed_smoothing, resum, solve_smoothing_length
-from .state import State
 from .threads import threads_for
 
 
@@ -241,7 +241,7 @@ def density_pass(form: Formulation, domain: Domain, state: State, t: float, *,
 
     ``x`` freezes the volume weights; ``smoothing`` reuses a smoothing pass made for the same
     positions and weights; ``near`` (the smoothing of nearby positions) lends its neighbour
-    lists to the H solve (:func:`~varsph.smoothing.solve_smoothing_length`).
+    lists to the H solve (:func:`~varsph.engine.smoothing.solve_smoothing_length`).
     """
     domain, state = in_frame(domain, state, t)
     state = form.check(state)

@@ -21,9 +21,9 @@ from functools import cache
 import numba as nb
 import numpy as np
 
+from ..errors import ConfigError, ConvergenceError, StateError
 from . import memory
-from .domain import Domain
-from .errors import ConfigError, ConvergenceError, StateError
+from .geometry import Domain
 from .kernels import NORM, kernel_all, w_qdw
 from .loops import FAST, gather_with, put_table, scatter_rows, take_rows, uniform
 from .neighbours import NeighbourLists, cell_order
@@ -386,7 +386,7 @@ def _max_radius(domain: Domain) -> float:
 
 def check_settings(kernel, eta: float, h_tolerance: float) -> tuple[float, float]:
     """Validated ``(eta, h_tolerance)`` of the H constraint (SPEC §3.2) for a
-    :class:`~varsph.kernels.Kernel`: ``eta**d`` must exceed the self contribution
+    :class:`~varsph.engine.kernels.Kernel`: ``eta**d`` must exceed the self contribution
     ``C_d w(0)`` and ``0 < h_tolerance < 1e-3``; raises :class:`~varsph.errors.ConfigError`."""
     eta_f = float(eta)
     w0 = {0: 0.5, 1: 22.0 / 81.0, 2: 1.0, 3: 1.0, 4: 1.0}[kernel.id]  # w(0)

@@ -16,7 +16,7 @@ each particle carries):
   GeV/fm^3).
 
 Besides the vectorised numpy methods, the scalar compiled kernels used by the primitive
-recovery (``varsph.relativistic``) live here: :func:`sr_ideal_enthalpy` and
+recovery (``varsph.formulations.relativistic``) live here: :func:`sr_ideal_enthalpy` and
 :func:`conformal_temperature`.
 """
 
@@ -25,7 +25,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 
 class IdealGas:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import unknown_name
+from ..errors import unknown_name
 
 
 @dataclass(frozen=True)

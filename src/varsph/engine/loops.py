@@ -18,7 +18,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from .domain import nearest_image
+from .geometry import nearest_image
 from .simd import tune_gathers
 from .threads import n_threads
 
@@ -112,7 +112,7 @@ def gather_with(term, zero, off, nbr, pos, length, inv_length, wrap, props, par,
     ``inv_length`` their inverses (0 on open axes), ``wrap`` (uint8 ``(N,)``) 0 for a slot
     whose neighbours' plain separations are their minimum images (the minimum image, which
     then changes nothing, is skipped) and 1 for the others
-    (:attr:`varsph.neighbours.NeighbourLists.wrap`). ``props`` is an ``(N, k)`` table (a
+    (:attr:`varsph.engine.neighbours.NeighbourLists.wrap`). ``props`` is an ``(N, k)`` table (a
     particle's quantities together: one or two cache lines per neighbour), ``par`` a float array,
     ``kid`` and ``d`` the kernel id and the dimension, ``opt`` an integer option of the term
     (which of its parts are on); all three are compile-time constants of the caller, so that

@@ -20,7 +20,7 @@ Both act on the whole process, so in the Python API they are opt-in: until
 threshold is touched. The ``varsph`` command and the benchmarks (``varsph bench``,
 :mod:`varsph.bench`, ``benchmarks/pysph_compare.py``) turn them on, as their process is
 varsph's own. A script whose process runs varsph alone can do the same, once before the
-first step: ``varsph.memory.manage_process_heap()`` (the trims act from :data:`TRIM_ABOVE`
+first step: ``varsph.engine.memory.manage_process_heap()`` (the trims act from :data:`TRIM_ABOVE`
 particles on). The buffers of :func:`kept_buffer` are
 varsph's own memory and need no opt-in.
 """

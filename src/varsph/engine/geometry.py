@@ -18,7 +18,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from .errors import ConfigError, StateError
+from ..errors import ConfigError, StateError
 
 
 class Domain:

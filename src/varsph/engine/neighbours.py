@@ -9,11 +9,11 @@ axis 1 (:func:`cell_order`; by the first coordinate inside a cell), and each par
 the slots of each row of cells adjacent to its own (one slot range) that lie within ``max(R)``
 along axis 0. Positions already in that cell order (the sorted frame of a step) are written
 in one pass, each thread appending to its own region of one buffer, the candidates tested in
-blocks of 8 by the vector code of :mod:`varsph.simd`; other orders take a counting pass and a
+blocks of 8 by the vector code of :mod:`varsph.engine.simd`; other orders take a counting pass and a
 write pass, and a periodic box with fewer than 3 cells along an axis an explicit cell stencil
 (each pair once, then the lists). Time and memory are O(N) for a bounded neighbour number.
 :class:`NeighbourLists` holds the lists of a sorted frame with what the gather passes need
-(:func:`varsph.loops.gather_with`), :func:`compact_csr` cuts lists to a smaller radius in
+(:func:`varsph.engine.loops.gather_with`), :func:`compact_csr` cuts lists to a smaller radius in
 place, and :func:`find_pairs` gives each pair once (``i < j``), from the lists. This module
 knows nothing about physics.
 """
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .domain import Domain, nearest_image
-from .errors import StateError
+from ..errors import StateError
+from .geometry import Domain, nearest_image
 from .loops import move_down
 from .memory import kept_buffer
 from .phases import timed
@@ -427,10 +427,10 @@ def _slot_lists(sp, sR2, start, ncell, periodic, length, order, off, nbr, mode, 
       (which ends at entry ``state[th, 2]``); it leaves the next slot and entry there, the
       most candidates of a slot it met (that one included) in ``state[th, 3]``, and
       ``off[s + 1]`` = slot ``s``'s length. ``fill`` says how (the same lists each way):
-      ``_FILL_COMPRESS`` (:data:`varsph.simd.COMPRESS_STORE`) tests each block of 8
-      candidates and writes its neighbours in vector code (:func:`varsph.simd.neighbours8`,
+      ``_FILL_COMPRESS`` (:data:`varsph.engine.simd.COMPRESS_STORE`) tests each block of 8
+      candidates and writes its neighbours in vector code (:func:`varsph.engine.simd.neighbours8`,
       one compress-store); ``_FILL_PACKED`` the same with the packed lanes from a table and
-      an 8-lane store (:func:`varsph.simd.neighbours8_packed`, any CPU); ``_FILL_PORTABLE``
+      an 8-lane store (:func:`varsph.engine.simd.neighbours8_packed`, any CPU); ``_FILL_PORTABLE``
       is branch-free scalar code: the tests of a row range go to a small buffer (a loop that
       vectorises), then every candidate is written at the next free entry, which advances
       only for a neighbour, so a rejected candidate is overwritten by the next write. A
@@ -570,7 +570,7 @@ def _is_identity(order):
 
 def _join_regions(nbr, state, base):
     """Move the filled part of each thread's region (``base[th]`` to ``state[th, 1]``) down
-    to follow the previous one (:func:`varsph.loops.move_down`, in parallel); returns the
+    to follow the previous one (:func:`varsph.engine.loops.move_down`, in parallel); returns the
     number of entries."""
     w = 0
     for th in range(base.size):
@@ -590,8 +590,8 @@ docs/engine.md#the-list-fill)."""
 
 _KEEP = (_FILL_COMPRESS if COMPRESS_STORE else _FILL_PACKED if PERMUTE8 else _FILL_PORTABLE)
 """How :func:`_csr_keep` compacts the lists (the same lists each way): blocks of 8 through
-:func:`varsph.simd.compress8` (a compress-store), whole blocks of 8 through
-:func:`varsph.simd.compress8_packed` (a variable permute, AVX2) and the rest one by one, or
+:func:`varsph.engine.simd.compress8` (a compress-store), whole blocks of 8 through
+:func:`varsph.engine.simd.compress8_packed` (a variable permute, AVX2) and the rest one by one, or
 all one by one (the portable loop)."""
 
 _REGION_MARGIN = 1.05
@@ -602,7 +602,7 @@ FILLS = {"portable": _FILL_PORTABLE, "compress": _FILL_COMPRESS, "packed": _FILL
 """The names of the ways to write and compact the lists (``fill`` of
 :meth:`NeighbourLists.build`, ``keep`` of :meth:`NeighbourLists.compact`): the same lists bit
 for bit each way, at different speeds. ``"compress"``: blocks of 8 through a compress-store
-(:data:`varsph.simd.COMPRESS_STORE`; LLVM emulates it on a CPU without one); ``"packed"``: the
+(:data:`varsph.engine.simd.COMPRESS_STORE`; LLVM emulates it on a CPU without one); ``"packed"``: the
 packed lanes from a table and an 8-lane store (any CPU); ``"portable"``: plain loops."""
 
 
@@ -760,7 +760,7 @@ def find_pairs(domain: Domain, positions: np.ndarray, radius: np.ndarray) -> tup
     Parameters
     ----------
     domain:
-        The :class:`~varsph.domain.Domain`.
+        The :class:`~varsph.engine.geometry.Domain`.
     positions:
         ``(N, d)`` float64 positions; on periodic axes inside the box.
     radius:
@@ -961,8 +961,8 @@ def _csr_keep(off, nbr, pos, length, inv_length, R, kept, ends, keep, nt):
     place (a list's entries only move down); ``kept[s]`` is slot ``s``'s new length and
     ``ends[th]`` where thread ``th``'s kept entries end. The tests of a list go to a buffer (a
     loop that vectorises), then the list is compacted (``keep``, see :data:`_KEEP`): in blocks
-    of 8 (``_FILL_COMPRESS``: :func:`varsph.simd.compress8`), in whole blocks of 8 and the
-    rest one by one (``_FILL_PACKED``: :func:`varsph.simd.compress8_packed`, whose 8-entry
+    of 8 (``_FILL_COMPRESS``: :func:`varsph.engine.simd.compress8`), in whole blocks of 8 and the
+    rest one by one (``_FILL_PACKED``: :func:`varsph.engine.simd.compress8_packed`, whose 8-entry
     store stays inside the block's list: ``w <= k``), or without branches, one entry at a
     time."""
     n = off.size - 1
@@ -1008,7 +1008,7 @@ def _csr_keep(off, nbr, pos, length, inv_length, R, kept, ends, keep, nt):
 
 def _csr_join(off, nbr, ends, new_off, nt):
     """Move each thread range's kept block (after :func:`_csr_keep`) down to its final place
-    (:func:`varsph.loops.move_down`, in parallel)."""
+    (:func:`varsph.engine.loops.move_down`, in parallel)."""
     n = off.size - 1
     chunk = (n + nt - 1) // nt
     for th in range(1, nt):
@@ -1039,7 +1039,7 @@ def compact_csr(off: np.ndarray, nbr: np.ndarray, pos: np.ndarray, length: np.nd
 @dataclass
 class NeighbourLists:
     """Neighbour lists in a sorted frame, with what the gather loops
-    (:func:`varsph.loops.gather_with`) need besides them."""
+    (:func:`varsph.engine.loops.gather_with`) need besides them."""
 
     off: np.ndarray
     """``(N + 1,)`` int64: slot ``s``'s neighbours are ``nbr[off[s]:off[s + 1]]``."""
@@ -1088,7 +1088,7 @@ class NeighbourLists:
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         """``(off, nbr, pos, length, inv_length, wrap)``: the lists' arguments of a gather
-        pass (:func:`varsph.loops.gather_with`), in its order."""
+        pass (:func:`varsph.engine.loops.gather_with`), in its order."""
         return self.off, self.nbr, self.pos, self.length, self.inv_length, self.wrap
 
     @timed("neighbours")

@@ -28,7 +28,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .errors import ConfigError, unknown_name
+from ..errors import ConfigError, unknown_name
 
 KERNEL_IDS: dict[str, int] = {"M4": 0, "M6": 1, "WC2": 2, "WC4": 3, "WC6": 4}
 """Kernel name -> integer id used inside compiled code."""
@@ -86,7 +86,7 @@ def w_dwq(q: float, kid: int, d: int) -> tuple[float, float]:
     Written without branches on ``q``: every piece is evaluated (on arguments clamped to its own
     range, ``t = max(1 - q, 0)``) and the right one selected, so that a loop over ``q`` compiles
     to vector instructions. The branches on ``kid`` and ``d`` fold away when a compiled loop is
-    specialised on them (:func:`varsph.loops.gather_with`).
+    specialised on them (:func:`varsph.engine.loops.gather_with`).
     """
     return w_dwq_iq(q, 1.0 / max(q, 1.0 / 3.0), kid, d)
 

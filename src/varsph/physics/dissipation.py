@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 IDEAL, VISCOUS, DISSIPATIVE = 0, 1, 2
 """``opt & TERMS`` of the force passes' pair terms: no dissipation, viscosity only, viscosity
