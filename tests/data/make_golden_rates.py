@@ -15,9 +15,9 @@ from __future__ import annotations
 import sys
 
 import numpy as np
+from varsph.relativistic_simulation import RelativisticSimulation
 
 import varsph
-from varsph.relativistic_simulation import RelativisticSimulation
 
 NEWTONIAN_REFERENCES = ["mass", "number", "entropy", "energy"]
 SR_CASES = [("baryon", "base"), ("baryon", "entropy_weighted"), ("baryon", "energy"),

@@ -519,15 +519,15 @@ def solve_smoothing_length(
     active = np.ones(n, dtype=bool)
     total_iter = 0
     # (all four grad-h sums in each pass: a slot that closes keeps those of its last pass)
-    S = np.zeros((n, 4))
+    sums = np.zeros((n, 4))
     closed = np.zeros(n, dtype=bool)
     for _rebuild in range(60):
         lists = NeighbourLists.build(domain, pos, R, cells if _rebuild == 0 else None)
         stuck = np.zeros(n, dtype=bool)
         for _it in range(max_iter):
             total_iter += 1
-            list_sums(lists, H, zs, xs, kernel_id, d, active=active, out=S)
-            if not _newton_step(H, S, target, lo, hi, R, active, stuck, closed, tol, d):
+            list_sums(lists, H, zs, xs, kernel_id, d, active=active, out=sums)
+            if not _newton_step(H, sums, target, lo, hi, R, active, stuck, closed, tol, d):
                 break
         if not stuck.any():
             break
@@ -553,8 +553,8 @@ def solve_smoothing_length(
     if not wider:
         lists.compact(domain, H)
     if not closed.all():
-        list_sums(lists, H, zs, xs, kernel_id, d, active=~closed, out=S)
-    sm = _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, total_iter, False, order, lists,
+        list_sums(lists, H, zs, xs, kernel_id, d, active=~closed, out=sums)
+    sm = _from_sums(H, sums[:, 0::2], sums[:, 1::2], d, None, None, total_iter, False, order, lists,
                     xs is zs, wider)
     if wider:  # (the lists hold every pair within the search radius R of these positions)
         sm.skin = (pos, R)
@@ -589,12 +589,12 @@ def _solve_near(domain, pos, x, z, H, kernel_id, eta, tol, max_iter, near):
     active = np.ones(n, dtype=bool)
     stuck = np.zeros(n, dtype=bool)
     closed = np.zeros(n, dtype=bool)
-    S = np.zeros((n, 4))
+    sums = np.zeros((n, 4))
     iterations = 0
     for _ in range(max_iter):
         iterations += 1
-        list_sums(lists, Hs, zs, xs, kernel_id, d, active=active, out=S)
-        more = _newton_step(Hs, S, target, lo, hi, R, active, stuck, closed, tol, d)
+        list_sums(lists, Hs, zs, xs, kernel_id, d, active=active, out=sums)
+        more = _newton_step(Hs, sums, target, lo, hi, R, active, stuck, closed, tol, d)
         if stuck.any():
             return None
         if not more:
@@ -602,24 +602,24 @@ def _solve_near(domain, pos, x, z, H, kernel_id, eta, tol, max_iter, near):
     else:
         return None  # (the full solve iterates further and names the particle)
     if not closed.all():
-        list_sums(lists, Hs, zs, xs, kernel_id, d, active=~closed, out=S)
-    sm = _from_sums(Hs, S[:, 0::2], S[:, 1::2], d, None, None, iterations, False, order, lists,
+        list_sums(lists, Hs, zs, xs, kernel_id, d, active=~closed, out=sums)
+    sm = _from_sums(Hs, sums[:, 0::2], sums[:, 1::2], d, None, None, iterations, False, order, lists,
                     xs is zs, True)
     sm.skin = near.skin
     return sm
 
 
-def _from_sums(H, S, dS, d, si, sj, iterations, fixed, order, lists=None, same=False,
+def _from_sums(H, sums, dsums, d, si, sj, iterations, fixed, order, lists=None, same=False,
                wider=False):
     """The :class:`Smoothing` of sums in the sorted frame ``order`` (arrays back in particle
     order). ``same``: the two weights were one array, so ``n_tilde`` equals ``y`` (scattered
     once); ``wider``: the lists hold candidates beyond ``max(H_i, H_j)``."""
-    n_tilde, y = S[:, 0], S[:, 1]
+    n_tilde, y = sums[:, 0], sums[:, 1]
     if fixed:  # (constants: made in particle order, not scattered)
         omega, psi = np.ones_like(H), np.zeros_like(H)
     else:
-        omega = 1.0 + H / (d * n_tilde) * dS[:, 0]
-        psi = H / (d * n_tilde * omega) * dS[:, 1]
+        omega = 1.0 + H / (d * n_tilde) * dsums[:, 0]
+        psi = H / (d * n_tilde * omega) * dsums[:, 1]
     sm = Smoothing(H=H, y=y, n_tilde=n_tilde, omega=omega, psi=psi, order=order,
                    iterations=iterations, lists=lists, lists_wider=wider,
                    slot_pairs=None if si is None else (si, sj))
@@ -639,8 +639,8 @@ def resum(sm: Smoothing, x: np.ndarray, z: np.ndarray, kernel_id: int, d: int,
     o = sm.order
     H = sm.gather(sm.H)
     xs, zs = _sorted_weights(x, z, o)
-    S = list_sums(lists, H, zs, xs, kernel_id, d, derivatives=not fixed)
-    return _from_sums(H, S[:, 0::2], S[:, 1::2], d, None, None, 0, fixed, o, lists, xs is zs,
+    sums = list_sums(lists, H, zs, xs, kernel_id, d, derivatives=not fixed)
+    return _from_sums(H, sums[:, 0::2], sums[:, 1::2], d, None, None, 0, fixed, o, lists, xs is zs,
                       sm.lists_wider)
 
 
@@ -657,7 +657,7 @@ def fixed_smoothing(domain: Domain, positions: np.ndarray, x: np.ndarray, z: np.
     Hs = take_rows(H, o)
     lists = NeighbourLists.build(domain, take_rows(pos, o), Hs, cells)
     xs, zs = _sorted_weights(x, z, o)
-    S = list_sums(lists, Hs, zs, xs, kernel_id, domain.dimension,
+    sums = list_sums(lists, Hs, zs, xs, kernel_id, domain.dimension,
                   derivatives=False)  # (fixed H: Omega = 1, psi = 0)
-    return _from_sums(Hs, S[:, 0::2], S[:, 1::2], domain.dimension, None, None, 0, True, o, lists,
+    return _from_sums(Hs, sums[:, 0::2], sums[:, 1::2], domain.dimension, None, None, 0, True, o, lists,
                       xs is zs)
