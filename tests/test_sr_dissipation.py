@@ -380,8 +380,10 @@ def test_api_and_bad_input():
         form.evaluate(dom, st.positions, st.momenta, st.amounts, None, st.smoothing_length, alpha=st.alpha)
     with pytest.raises(ConfigError, match="SRLeapfrog integrates ideal flow"):
         SRLeapfrog().step(form, dom, st, 0.01)
-    with pytest.raises(ConfigError, match="SRHeun integrates the energy form"):
-        SRHeun().step(ideal, dom, st, 0.01)
+    no_alpha = st.copy()
+    no_alpha.alpha = None
+    with pytest.raises(ConfigError, match="SRHeun with dissipation needs state.alpha"):
+        SRHeun().step(form, dom, no_alpha, 0.01)
     with pytest.raises(ConfigError, match="'entropy_weighted' needs the entropy form"):
         RelativisticFormulation(reference="entropy_weighted", dissipation=Dissipation())
     with pytest.raises(ConfigError, match="Dissipation instance"):

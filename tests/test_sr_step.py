@@ -13,7 +13,7 @@ from varsph.engine.geometry import Domain
 from varsph.engine.kernels import Kernel
 from varsph.engine.smoothing import solve_smoothing_length
 from varsph.formulations.relativistic import RelativisticFormulation
-from varsph.integrators import SRLeapfrog
+from varsph.integrators import SRHeun, SRLeapfrog
 from varsph.physics.eos import ConformalGas, SRIdealGas
 from varsph.physics.recovery import conserved_from_primitive, recover_entropy
 from varsph.simulation import Simulation
@@ -151,3 +151,40 @@ def test_sr_runs_keep_the_cell_order_with_the_same_results():
     assert ea[1:] == eb[1:]  # (nothing forgotten at the reordering)
     assert np.max(np.abs(Domain(2, box=[1.0, 1.0], periodic=True).displacement(ra, rb))) <= 1e-12
     assert np.max(np.abs(Sa - Sb)) <= 1e-12 * np.max(np.abs(Sb))
+
+
+def test_heun_for_ideal_flow_is_second_order_and_conserves_momentum():
+    """Heun's method as the explicit alternative for ideal SR flow (entropy form, ``K``
+    fixed): ``sum nu S`` is conserved to rounding at every step; the energy ``sum nu e``,
+    which the generalised leapfrog keeps bounded, drifts at least at second order (halving
+    ``dt`` divides the drift over the same time by >= 3; measured ~9, the leading term of the
+    local error changes the energy little in this smooth flow); and the positions approach the
+    leapfrog's at second order (ratio ~4)."""
+    pos, vel, N = bench.make_sr_box(400, 2, 3)
+
+    def run(integrator, dt, steps):
+        sim = Simulation.from_primitives(pos, vel, np.full(N, 1.0 / N), dimension=2,
+                                         K=np.ones(N), box=np.ones(2), periodic=True,
+                                         integrator=integrator)
+        sim.keep_cell_order = False
+        form, s = sim.formulation, sim.state
+        T0 = form.totals(sim.domain, s.positions, s.momenta, s.amounts, s.thermal,
+                         s.smoothing_length)
+        for _ in range(steps):
+            sim.step(dt)
+            s = sim.state
+            p = np.asarray(s.amounts)[:, None] * s.momenta
+            assert np.max(np.abs(p.sum(axis=0) - T0["momentum"])) <= 1e-13 * T0["momentum_scale"]
+        assert np.array_equal(s.thermal, np.ones(N))  # (K stays)
+        T1 = form.totals(sim.domain, s.positions, s.momenta, s.amounts, s.thermal,
+                         s.smoothing_length)
+        return s.positions.copy(), abs(T1["energy"] - T0["energy"]) / abs(T0["energy"])
+
+    dt = 0.004
+    ref, _ = run(SRLeapfrog(), dt / 8, 64)
+    (r1, e1), (r2, e2) = run(SRHeun(), dt, 8), run(SRHeun(), dt / 2, 16)
+    dom = Domain(2, box=[1.0, 1.0], periodic=True)
+    d1 = np.max(np.abs(dom.displacement(r1, ref)))
+    d2 = np.max(np.abs(dom.displacement(r2, ref)))
+    assert e1 <= 1e-6 and e1 / e2 >= 3.0, (e1, e2)
+    assert 3.0 <= d1 / d2 <= 5.5, (d1, d2)

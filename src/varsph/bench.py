@@ -46,6 +46,7 @@ from .engine.evaluation import evaluate
 from .engine.memory import manage_process_heap
 from .engine.phases import recording
 from .engine.threads import set_threads
+from .integrators import SRHeun
 from .problems import lattice
 from .simulation import Simulation
 
@@ -194,10 +195,12 @@ def bench_steps(n: int, threads: list[int], repeats: int = 5, seed: int = 0, mod
     return records
 
 
-SR_CASES = ("baryon-ideal", "entropy-ideal", "baryon-dissipative", "entropy-dissipative")
+SR_CASES = ("baryon-ideal", "entropy-ideal", "baryon-dissipative", "entropy-dissipative",
+            "baryon-ideal-heun", "entropy-ideal-heun")
 """Cases of :func:`bench_sr_steps`: the base (``baryon``: Gamma-law gas, ``K = 1``; ``entropy``:
 the conformal gas) and the flow (``ideal``: generalised leapfrog; ``dissipative``: SR
-viscosity and conduction with the switch, Heun's method)."""
+viscosity and conduction with the switch, Heun's method; ``ideal-heun``: ideal flow with the
+explicit Heun's method instead of the generalised leapfrog)."""
 
 
 def make_sr_box(n: int, dimension: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, int]:
@@ -223,15 +226,16 @@ def bench_sr_steps(n: int, dimension: int = 2, case: str = "baryon-ideal", threa
     """
     if case not in SR_CASES:
         raise ValueError(f"case must be one of {SR_CASES}, got {case!r}")
-    base, flow = case.split("-")
+    base, flow, *explicit = case.split("-")
     manage_process_heap()
     set_threads(int(threads))
     pos, vel, N = make_sr_box(n, dimension, seed)
     box = np.ones(dimension)
     sr = Simulation.from_primitives(pos, vel, np.full(N, 1.0 / N), dimension=dimension,
-                                                K=np.ones(N) if base == "baryon" else None,
-                                                box=box, periodic=True, base=base,
-                                                dissipation=flow == "dissipative")
+                                    K=np.ones(N) if base == "baryon" else None,
+                                    box=box, periodic=True, base=base,
+                                    dissipation=flow == "dissipative",
+                                    integrator=SRHeun() if explicit else None)
     newt = Simulation.from_arrays(pos, vel, 1.0 / N, 1.5, dimension=dimension, box=box,
                                   periodic=True)
     form = sr.formulation

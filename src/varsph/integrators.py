@@ -396,18 +396,23 @@ class SRLeapfrog(_SRCarry):
 
 
 class SRHeun(_SRCarry):
-    """Heun's method (RK2) for SR runs in the energy form, state ``(r, S, e_tilde, alpha)`` (SPEC §8).
+    """Heun's method (RK2) for SR runs, state ``(r, S, thermal, alpha)`` (SPEC §8): the
+    integrator of the energy form (dissipation on), and an explicit alternative to the
+    generalised leapfrog for ideal flow in the entropy form (``K`` constant).
 
-    With ``f = (v, dS/dt, de/dt, dalpha/dt)`` evaluated by the formulation (dissipation included),
-    one step of length ``dt`` is
+    With ``f = (v, dS/dt, de/dt, dalpha/dt)`` evaluated by the formulation (dissipation
+    included), one step of length ``dt`` is
 
     ``y* = y^n + dt f(y^n)``,  ``y^{n+1} = y^n + dt/2 [f(y^n) + f(y*)]``,
 
     where the positions drift with the recovered velocities of each stage and are wrapped into
     periodic boxes, and ``alpha`` is clipped to ``[alpha_min, alpha_max]`` after each stage
-    (:meth:`~varsph.physics.dissipation.Dissipation.clip`). ``sum nu dS/dt = sum nu de/dt = 0`` to rounding
-    at every stage (antisymmetric pair terms), so ``sum nu S`` and ``sum nu e`` are conserved to
-    rounding (SPEC §8). Second order, neither symplectic nor reversible.
+    (:meth:`~varsph.physics.dissipation.Dissipation.clip`). ``sum nu dS/dt = sum nu de/dt = 0``
+    to rounding at every stage (antisymmetric pair terms), so ``sum nu S`` (and in the energy
+    form ``sum nu e``) are conserved to rounding (SPEC §8). Second order, neither symplectic
+    nor reversible: in ideal flow the energy ``sum nu e`` drifts by ``O(dt**2)`` over a run,
+    where the generalised leapfrog keeps it bounded; a step costs two evaluations instead of
+    the leapfrog's fixed-point iterations.
 
     With the dual-energy scheme (``state.entropy`` set, :attr:`~varsph.formulations.relativistic.
     RelativisticFormulation.dual_energy` > 0) the entropy constants ``K`` are a further stage
@@ -452,11 +457,10 @@ class SRHeun(_SRCarry):
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ConfigError(f"time step must be positive and finite, got {dt!r}")
         diss = form.dissipation
-        if form.thermal != "energy" or diss is None:
-            raise ConfigError("SRHeun integrates the energy form (a formulation with dissipation); "
-                              "use SRLeapfrog for ideal flow")
-        if state.alpha is None:
-            raise ConfigError("SRHeun needs state.alpha (the viscosity parameters)")
+        if diss is not None and state.alpha is None:
+            raise ConfigError("SRHeun with dissipation needs state.alpha (the viscosity "
+                              "parameters)")
+        evolve = form.thermal == "energy"  # (the entropy form's K, or None, stays)
         r0, S0, th0, a0, nu = state.positions, state.momenta, state.thermal, state.alpha, state.amounts
         K0 = state.entropy
         k1 = self._cached(state)
@@ -466,8 +470,8 @@ class SRHeun(_SRCarry):
         r1 = r0 + dt * k1.v
         domain.wrap(r1)
         S1 = S0 + dt * k1.dS_dt
-        th1 = th0 + dt * k1.dthermal_dt
-        a1 = diss.clip(a0 + dt * k1.dalpha_dt)
+        th1 = th0 + dt * k1.dthermal_dt if evolve else th0
+        a1 = None if diss is None else diss.clip(a0 + dt * k1.dalpha_dt)
         K1 = None if K0 is None else K0 + dt * k1.dentropy_dt
         k2 = form.evaluate(domain, r1, S1, nu, th1, k1.smoothing_length, alpha=a1, entropy=K1)
         # corrector: y^{n+1} = y^n + dt/2 [f(y^n) + f(y*)]
@@ -476,8 +480,10 @@ class SRHeun(_SRCarry):
         domain.wrap(r2)
         state.positions = r2
         state.momenta = S0 + h * (k1.dS_dt + k2.dS_dt)
-        state.thermal = th0 + h * (k1.dthermal_dt + k2.dthermal_dt)
-        state.alpha = diss.clip(a0 + h * (k1.dalpha_dt + k2.dalpha_dt))
+        if evolve:
+            state.thermal = th0 + h * (k1.dthermal_dt + k2.dthermal_dt)
+        if diss is not None:
+            state.alpha = diss.clip(a0 + h * (k1.dalpha_dt + k2.dalpha_dt))
         if K0 is not None:
             state.entropy = K0 + h * (k1.dentropy_dt + k2.dentropy_dt)
         state.time += dt
@@ -487,6 +493,10 @@ class SRHeun(_SRCarry):
         state.smoothing_length = rates.smoothing_length
         self._cache = (self._key(state), rates)
         return self._stepped(rates)
+
+
+INTEGRATORS: dict[str, type] = {"leapfrog": Leapfrog, "sr_leapfrog": SRLeapfrog, "sr_heun": SRHeun}
+"""The integrators by their ``name`` (what a snapshot's configuration records)."""
 
 
 def sr_integrator(form: RelativisticFormulation) -> SRLeapfrog | SRHeun:

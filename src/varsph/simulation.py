@@ -20,7 +20,7 @@ from .engine.threads import threads_for
 from .errors import ConfigError, ConservationError, ConvergenceError, StateError, VarsphError
 from .formulations.newtonian import NewtonianFormulation
 from .formulations.relativistic import RelativisticFormulation
-from .integrators import Integrator
+from .integrators import INTEGRATORS, Integrator
 from .io import read_restart, write_snapshot
 from .physics.dissipation import Dissipation
 from .physics.eos import ConformalGas, SRIdealGas
@@ -208,6 +208,7 @@ class Simulation:
         smoothing_length: Any = None,
         dissipation: Dissipation | dict[str, Any] | bool | None = None,
         dual_energy: float | None = None,
+        integrator: Integrator | None = None,
         courant: float = 0.3,
         dt: float | None = None,
         parameters: dict[str, Any] | None = None,
@@ -234,6 +235,10 @@ class Simulation:
             Threshold of the dual-energy switch (:func:`~varsph.physics.recovery.recover_dual`); the
             state then also carries ``K``. ``None``: ``DUAL_ENERGY_ETA`` (1e-3) for the Gamma-law
             gas with dissipation, off otherwise; ``0`` turns it off (energy form everywhere).
+        integrator:
+            ``None``: the formulation's (the generalised leapfrog for ideal flow, Heun's method
+            with dissipation); :class:`~varsph.integrators.SRHeun` integrates ideal flow
+            explicitly (two evaluations per step, not symplectic).
         """
         domain = Domain(dimension, box=box, periodic=periodic)
         dissipation = dissipation_settings(dissipation)
@@ -268,7 +273,8 @@ class Simulation:
                       smoothing_length=H,
                       alpha=None if dissipation is None else dissipation.initial_alpha(n),
                       entropy=Karr.copy() if form.dual_energy > 0.0 else None)
-        return cls(domain, form, state, courant=courant, dt=dt, parameters=parameters)
+        return cls(domain, form, state, integrator=integrator, courant=courant, dt=dt,
+                   parameters=parameters)
 
     # ------------------------------------------------------------------ evaluation
     keep_cell_order: bool = True
@@ -587,8 +593,9 @@ class Simulation:
                       time=data["time"], step=data["step"], alpha=rs.get("Alpha"),
                       entropy=None if "Entropy" not in rs else np.ascontiguousarray(rs["Entropy"]))
         integ = cfg["integrator"]
-        sim = cls(domain, form, state, courant=integ["courant"], dt=integ["dt"],
-                  parameters=cfg.get("parameters"))
+        kind = INTEGRATORS.get(integ.get("name", ""))
+        sim = cls(domain, form, state, integrator=None if kind is None else kind(),
+                  courant=integ["courant"], dt=integ["dt"], parameters=cfg.get("parameters"))
         sim.run_config = cfg.get("run_config")
         sim._resume = data["run"]
         rows = None

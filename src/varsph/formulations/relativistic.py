@@ -121,6 +121,16 @@ def _sr_force_pass(kid: int, opt: int):
     return run
 
 
+# Columns of the table of the SR speeds pass (:func:`sr_speeds_gather_term`).
+_SP_SOUND_SPEED = 0
+"""``c_s``, the rest-frame sound speed of the characteristic speeds (SPEC §7-8)."""
+_SP_H = 1
+"""``H``: the pairs within ``max(H_a, H_b)`` count."""
+_SP_VELOCITY = 2
+"""``v``, 3 columns (zero beyond the dimension)."""
+_SP_COLUMNS = _SP_VELOCITY + 3
+
+
 @nb.njit(inline="always")
 def sr_speeds_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     """The SR time step's two maxima over the pairs within ``max(H_a, H_b)`` (gather form;
@@ -130,11 +140,13 @@ def sr_speeds_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
     :func:`~varsph.physics.dissipation.sr_lambda`), and the closing rate ``max(0, -v_ab . r_ab) / r_ab**2``
     of the approach limit (:meth:`RelativisticFormulation.approach_timestep`)."""
     inv_r = 1.0 / max(np.sqrt(r2), 1e-300)
-    va_r = props[s, 2] * dx + props[s, 3] * dy + props[s, 4] * dz
-    vb_r = props[t, 2] * dx + props[t, 3] * dy + props[t, 4] * dz
-    lam = sr_lambda(va_r * inv_r, props[s, 0]) + sr_lambda(vb_r * inv_r, props[t, 0])
+    cv = _SP_VELOCITY
+    va_r = props[s, cv] * dx + props[s, cv + 1] * dy + props[s, cv + 2] * dz
+    vb_r = props[t, cv] * dx + props[t, cv + 1] * dy + props[t, cv + 2] * dz
+    lam = (sr_lambda(va_r * inv_r, props[s, _SP_SOUND_SPEED])
+           + sr_lambda(vb_r * inv_r, props[t, _SP_SOUND_SPEED]))
     closing = max(0.0, vb_r - va_r) * inv_r * inv_r
-    h = max(props[s, 1], props[t, 1])
+    h = max(props[s, _SP_H], props[t, _SP_H])
     inside = r2 < h * h
     # (both >= 0: maxima on the bits, integer reductions that vectorise; a NaN still comes out)
     return (max(acc[0], float_bits(abs(lam if inside else 0.0))),
@@ -388,13 +400,13 @@ class RelativisticFormulation(Formulation):
         return pos, S, nu, K
 
     # ---------------------------------------------------------------- building blocks
-    def primitives(self, N: np.ndarray, S: np.ndarray, K: np.ndarray | None,
+    def primitives(self, N: np.ndarray, S: np.ndarray, thermal: np.ndarray | None,
                    entropy: np.ndarray | None = None,
                    guess: np.ndarray | None = None) -> SRPrimitives:
         """Recovery (SPEC §6.4) of ``v, gamma, n, P, w`` from ``(N, S, thermal)``.
 
-        Entropy form: :func:`recover_entropy` with ``K``. Energy form (dissipation on):
-        :func:`recover_energy` with ``e_tilde`` (Gamma-law) or ``e`` (conformal) passed as ``K``;
+        Entropy form: :func:`recover_entropy` with ``thermal = K``. Energy form (dissipation
+        on): :func:`recover_energy` with ``thermal`` = ``e_tilde`` (Gamma-law) or ``e`` (conformal);
         for the conformal gas ``w`` is then the enthalpy per base ``(eps + P) / n = 4 P / n``
         (``= T`` only while ``nu`` is still the entropy, ``s = n``). With :attr:`dual_energy`:
         :func:`recover_dual` with ``e_tilde`` and the entropy constants ``entropy``.
@@ -402,12 +414,12 @@ class RelativisticFormulation(Formulation):
         recovery from a nearby state's ``U``.
         """
         if self.thermal == "entropy":
-            return recover_entropy(N, S, self.eos, K, guess=guess)
+            return recover_entropy(N, S, self.eos, thermal, guess=guess)
         if self.dual_energy > 0.0:  # SPEC §6.4 dual-energy switch, K carried as ``entropy``
-            return recover_dual(N, S, self.eos, e_tilde=K, K=entropy, eta=self.dual_energy)
+            return recover_dual(N, S, self.eos, e_tilde=thermal, K=entropy, eta=self.dual_energy)
         if isinstance(self.eos, SRIdealGas):
-            return recover_energy(N, S, self.eos, e_tilde=K)
-        prim = recover_energy(N, S, self.eos, e=K)
+            return recover_energy(N, S, self.eos, e_tilde=thermal)
+        prim = recover_energy(N, S, self.eos, e=thermal)
         prim.w = 4.0 * prim.P / prim.n  # SPEC §6.2: w = (eps + P) / n, eps = 3 P
         return prim
 
@@ -813,8 +825,9 @@ class RelativisticFormulation(Formulation):
         closing rate over its pairs within ``max(H_a, H_b)`` (:func:`sr_speeds_gather_term`)."""
         sm = rates.smoothing
         n = rates.v.shape[0]
-        props = np.zeros((n, 5))
-        put_table(props, [(0, rates.sound_speed), (1, sm.H), (2, rates.v)], sm.order)
+        props = np.zeros((n, _SP_COLUMNS))
+        put_table(props, [(_SP_SOUND_SPEED, rates.sound_speed), (_SP_H, sm.H),
+                          (_SP_VELOCITY, rates.v)], sm.order)
         out_s = np.zeros((n, 2))
         with threads_for(n):
             lists = sm.frame_lists(domain, positions)
