@@ -17,8 +17,9 @@ def totals(positions: np.ndarray, velocities: np.ndarray, masses: np.ndarray,
            internal_energy: np.ndarray) -> dict[str, np.ndarray | float]:
     """Total mass, momentum, angular momentum (2-D: z component; 3-D: vector) and energies.
 
-    Also returns the magnitude sums ``sum |p|`` and ``sum |r x p|`` used to normalise drifts
-    (SPEC §9: relative tolerances are given against the sums of magnitudes).
+    Also returns the magnitude sums ``sum |p|`` and ``sum |r| |p|`` used to normalise drifts
+    (SPEC §9: relative tolerances are given against the sums of magnitudes; ``sum |r x p|``
+    would vanish for a radial flow, whose angular momentum is zero particle by particle).
     """
     d = positions.shape[1]
     p = masses[:, None] * velocities
@@ -33,11 +34,11 @@ def totals(positions: np.ndarray, velocities: np.ndarray, masses: np.ndarray,
     if d == 2:
         L = positions[:, 0] * p[:, 1] - positions[:, 1] * p[:, 0]
         out["angular_momentum"] = np.array([L.sum()])
-        out["angular_momentum_scale"] = float(np.abs(L).sum())
     elif d == 3:
-        L = np.cross(positions, p)
-        out["angular_momentum"] = L.sum(axis=0)
-        out["angular_momentum_scale"] = float(np.sqrt((L * L).sum(axis=1)).sum())
+        out["angular_momentum"] = np.cross(positions, p).sum(axis=0)
+    if d >= 2:
+        r_abs = np.sqrt((positions * positions).sum(axis=1))
+        out["angular_momentum_scale"] = float(np.sum(r_abs * np.sqrt((p * p).sum(axis=1))))
     return out
 
 
@@ -46,7 +47,9 @@ class DiagnosticsLog:
 
     Columns: ``step, time, dt, mass, p_x.., L.. (2-D/3-D), E_kin, E_int, E_tot, momentum_drift,
     angular_momentum_drift, energy_drift``. Drifts are ``|X - X0| / scale`` with the magnitude
-    sums of the first record as scales (energy: ``|E - E0| / |E0|``).
+    sum of the first record as the momentum's scale, the larger of the first and this
+    record's for the angular momentum (as the monitor's; a flow from rest has none at first),
+    and ``|E - E0| / |E0|`` for the energy.
     """
 
     def __init__(self, dimension: int) -> None:
@@ -69,8 +72,9 @@ class DiagnosticsLog:
         row["E_kin"], row["E_int"], row["E_tot"] = t["kinetic"], t["internal"], t["total"]
         row["momentum_drift"] = drift(t["momentum"], ref["momentum"], ref["momentum_scale"])
         if "angular_momentum" in t:
-            row["angular_momentum_drift"] = drift(t["angular_momentum"], ref["angular_momentum"],
-                                                  ref["angular_momentum_scale"])
+            row["angular_momentum_drift"] = drift(
+                t["angular_momentum"], ref["angular_momentum"],
+                max(ref["angular_momentum_scale"], t["angular_momentum_scale"]))
         row["energy_drift"] = abs(t["total"] - ref["total"]) / max(abs(ref["total"]), 1e-300)
         self.rows.append(row)
         return row
