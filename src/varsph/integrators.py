@@ -241,7 +241,7 @@ class _SRCarry:
         if isinstance(c, dict):  # (the leapfrog's start of the next step)
             out += [c["r"], c["nu"], c["K"], c["dS_dt"], c["U"]]
         elif c is not None:  # (Heun's: the state it was evaluated at, and its rates)
-            out += list(c[0]) + c[1].particle_arrays()
+            out += list(c[0][1:]) + c[1].particle_arrays()  # (c[0][0] is the time)
         return out
 
     def _stepped(self, rates: SRRates) -> SRRates:
@@ -327,11 +327,18 @@ class SRLeapfrog(_SRCarry):
 
     def step(self, form: RelativisticFormulation, domain: Domain, state: State,
              dt: float, t: float | None = None) -> SRRates:
-        """Advance ``state`` (a :class:`~varsph.state.State`) by ``dt`` in place (from time
-        ``t``, default ``state.time``; the SR Lagrangian does not depend on it).
+        """Advance ``state`` (a :class:`~varsph.state.State`) by ``dt`` in place, from time
+        ``t`` (default ``state.time``) to ``t + dt``.
 
-        ``form`` is a :class:`~varsph.formulations.relativistic.RelativisticFormulation`. Returns the rates
-        at ``(r^{n+1}, S')`` (their ``dS_dt`` made the closing half-kick).
+        ``form`` is a :class:`~varsph.formulations.relativistic.RelativisticFormulation` (or
+        one of a time-dependent Lagrangian, as in Milne coordinates). The step is the
+        generalised leapfrog in the extended phase space (SPEC_MILNE §6): the opening kick and
+        the drift's first velocity at ``t``, the drift's second velocity and the closing kick
+        at ``t + dt``, and the work integral ``W`` (``state.work``) advanced by ``-dt/2`` times
+        the sum of the explicit ``dH/dt`` (:meth:`~varsph.formulations.relativistic.
+        RelativisticFormulation.hamiltonian_rate`) at ``(r^n, S', t)`` and ``(r^{n+1}, S',
+        t + dt)``, so that ``H + W`` is the conserved quantity (``W`` stays 0 in SR). Returns
+        the rates at ``(r^{n+1}, S', t + dt)`` (their ``dS_dt`` made the closing half-kick).
         """
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ConfigError(f"time step must be positive and finite, got {dt!r}")
@@ -339,16 +346,18 @@ class SRLeapfrog(_SRCarry):
             raise ConfigError("SRLeapfrog integrates ideal flow in the entropy form; with "
                               "dissipation use SRHeun (see sr_integrator)")
         r0, S0, nu, K = state.positions, state.momenta, state.amounts, state.thermal
+        t0 = state.time if t is None else float(t)
+        t1 = t0 + dt
         c = self._cache
-        reuse = (c is not None and form.reference.name != "energy" and c["r"].shape == r0.shape
-                 and np.array_equal(c["r"], r0) and np.array_equal(c["nu"], nu)
+        reuse = (c is not None and c["t"] == t0 and form.reference.name != "energy"
+                 and c["r"].shape == r0.shape and np.array_equal(c["r"], r0) and np.array_equal(c["nu"], nu)
                  and (K is None or np.array_equal(c["K"], K)))
         if reuse:
             sm0, Sdot, U = c["smoothing"], c["dS_dt"], c["U"]
-            x = form.prepare(domain, r0, S0, nu, K, sm0.H, smoothing=sm0)[0]
+            x = form.prepare(domain, r0, S0, nu, K, sm0.H, smoothing=sm0, t=t0)[0]
         else:
-            x, _, sm0 = form.prepare(domain, r0, S0, nu, K, state.smoothing_length)
-            start = form.evaluate(domain, r0, S0, nu, K, sm0.H, x=x, smoothing=sm0)
+            x, _, sm0 = form.prepare(domain, r0, S0, nu, K, state.smoothing_length, t=t0)
+            start = form.evaluate(domain, r0, S0, nu, K, sm0.H, x=x, smoothing=sm0, t=t0)
             Sdot, U = start.dS_dt, start.primitives.U
         last = [U if self.warm else None]  # (each recovery starts from the last iterate's U)
         h = 0.5 * dt
@@ -356,14 +365,16 @@ class SRLeapfrog(_SRCarry):
         S_scale = float(np.max(np.abs(S0)))
 
         def kick(S1):
-            r = form.evaluate(domain, r0, S1, nu, K, sm0.H, x=x, smoothing=sm0, guess=last[0])
+            r = form.evaluate(domain, r0, S1, nu, K, sm0.H, x=x, smoothing=sm0, guess=last[0],
+                              t=t0)
             last[0] = r.primitives.U if self.warm else None
             return S0 + h * r.dS_dt
 
         S1, it_k = self._fixed_point(kick, S0 + h * Sdot, S_scale, "kick")
         # drift: r^{n+1} = r^n + dt/2 [v(r^n, S') + v(r^{n+1}, S')]
         v0, _, prim = form.velocity(domain, r0, S1, nu, K, sm0.H, x=x, smoothing=sm0,
-                                    guess=last[0])
+                                    guess=last[0], t=t0)
+        power0 = form.hamiltonian_rate(nu, prim, t0)
         last[0] = prim.U if self.warm else None
         H1 = [sm0.H]
         near = [None]  # (the last drift iterate's smoothing: its lists serve the next H solve)
@@ -373,7 +384,7 @@ class SRLeapfrog(_SRCarry):
             rw = r1.copy()
             domain.wrap(rw)
             v1, sm1, prim = form.velocity(domain, rw, S1, nu, K, H1[0], x=x, guess=last[0],
-                                          near=near[0])
+                                          near=near[0], t=t1)
             H1[0] = sm1.H
             if self.warm:
                 last[0], near[0] = prim.U, sm1
@@ -382,14 +393,17 @@ class SRLeapfrog(_SRCarry):
         r1, it_d = self._fixed_point(drift, r0 + dt * v0, r_scale, "drift")
         domain.wrap(r1)
         # closing kick: S^{n+1} = S' + dt/2 Sdot(r^{n+1}, S')
-        rates = form.evaluate(domain, r1, S1, nu, K, H1[0], x=x, guess=last[0], near=near[0])
+        rates = form.evaluate(domain, r1, S1, nu, K, H1[0], x=x, guess=last[0], near=near[0],
+                              t=t1)
+        if power0 != 0.0 or rates.power != 0.0:  # (SPEC_MILNE §6: W^{n+1} = W^n - h [...])
+            state.work = state.work - h * (power0 + rates.power)
         state.positions = r1
         state.momenta = S1 + h * rates.dS_dt
         state.smoothing_length = rates.smoothing_length
         state.time += dt
         state.step += 1
         self.iterations = (it_k, it_d)
-        self._cache = {"r": r1.copy(), "nu": nu.copy(), "K": None if K is None else np.array(K),
+        self._cache = {"t": t1, "r": r1.copy(), "nu": nu.copy(), "K": None if K is None else np.array(K),
                        "smoothing": rates.smoothing, "dS_dt": rates.dS_dt,
                        "U": rates.primitives.U}
         return self._stepped(rates)
@@ -434,9 +448,10 @@ class SRHeun(_SRCarry):
 
     @staticmethod
     def _key(state: State) -> tuple:
-        return tuple(None if a is None else np.array(a, copy=True)
-                     for a in (state.positions, state.momenta, state.amounts, state.thermal, state.alpha,
-                               state.entropy))
+        return (np.array(state.time),) + tuple(
+            None if a is None else np.array(a, copy=True)
+            for a in (state.positions, state.momenta, state.amounts, state.thermal, state.alpha,
+                      state.entropy))
 
     def _cached(self, state: State):
         c = self._cache
@@ -463,9 +478,12 @@ class SRHeun(_SRCarry):
         evolve = form.thermal == "energy"  # (the entropy form's K, or None, stays)
         r0, S0, th0, a0, nu = state.positions, state.momenta, state.thermal, state.alpha, state.amounts
         K0 = state.entropy
-        k1 = self._cached(state)
+        t0 = state.time if t is None else float(t)
+        t1 = t0 + dt
+        k1 = self._cached(state) if t0 == state.time else None
         if k1 is None:
-            k1 = form.evaluate(domain, r0, S0, nu, th0, state.smoothing_length, alpha=a0, entropy=K0)
+            k1 = form.evaluate(domain, r0, S0, nu, th0, state.smoothing_length, alpha=a0,
+                               entropy=K0, t=t0)
         # predictor: y* = y^n + dt f(y^n)
         r1 = r0 + dt * k1.v
         domain.wrap(r1)
@@ -473,7 +491,8 @@ class SRHeun(_SRCarry):
         th1 = th0 + dt * k1.dthermal_dt if evolve else th0
         a1 = None if diss is None else diss.clip(a0 + dt * k1.dalpha_dt)
         K1 = None if K0 is None else K0 + dt * k1.dentropy_dt
-        k2 = form.evaluate(domain, r1, S1, nu, th1, k1.smoothing_length, alpha=a1, entropy=K1)
+        k2 = form.evaluate(domain, r1, S1, nu, th1, k1.smoothing_length, alpha=a1, entropy=K1,
+                           t=t1)
         # corrector: y^{n+1} = y^n + dt/2 [f(y^n) + f(y*)]
         h = 0.5 * dt
         r2 = r0 + h * (k1.v + k2.v)
@@ -486,10 +505,13 @@ class SRHeun(_SRCarry):
             state.alpha = diss.clip(a0 + h * (k1.dalpha_dt + k2.dalpha_dt))
         if K0 is not None:
             state.entropy = K0 + h * (k1.dentropy_dt + k2.dentropy_dt)
+        if k1.power != 0.0 or k2.power != 0.0:  # (the work integral, as the stages' dH/dt)
+            state.work = state.work - h * (k1.power + k2.power)
         state.time += dt
         state.step += 1
         rates = form.evaluate(domain, state.positions, state.momenta, nu, state.thermal,
-                              k2.smoothing_length, alpha=state.alpha, entropy=state.entropy)
+                              k2.smoothing_length, alpha=state.alpha, entropy=state.entropy,
+                              t=state.time)
         state.smoothing_length = rates.smoothing_length
         self._cache = (self._key(state), rates)
         return self._stepped(rates)

@@ -203,7 +203,8 @@ def _plot_frame(frame: _Frame, path: str | Path, fields: list[str] | None, title
         for ax in axes[-1]:
             ax.set_xlabel("x")
     else:
-        fields = fields or ["density"]
+        # (Milne runs, whose snapshots carry EntropyDensity, map the temperature [GeV])
+        fields = fields or (["temperature"] if "EntropyDensity" in frame.fields else ["density"])
         fig, axes = plt.subplots(1, len(fields), figsize=(6.2 * len(fields), 5.4), squeeze=False)
         for ax, name in zip(axes[0], fields, strict=True):
             grid, extent = interpolate_map(frame, frame.field(name), resolution, z)

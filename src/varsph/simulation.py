@@ -1,6 +1,7 @@
 """``Simulation``: state + formulation + integrator + outputs, and the run loop, for every
 regime (the formulation says which: :class:`~varsph.formulations.newtonian.NewtonianFormulation`,
-:class:`~varsph.formulations.relativistic.RelativisticFormulation`)."""
+:class:`~varsph.formulations.relativistic.RelativisticFormulation`,
+:class:`~varsph.formulations.milne.MilneFormulation`)."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from .engine.loops import displaced, permute_rows_in_place
 from .engine.smoothing import resum
 from .engine.threads import threads_for
 from .errors import ConfigError, ConservationError, ConvergenceError, StateError, VarsphError
+from .formulations.milne import MilneFormulation
 from .formulations.newtonian import NewtonianFormulation
 from .formulations.relativistic import RelativisticFormulation
 from .integrators import INTEGRATORS, Integrator
@@ -46,6 +48,11 @@ out of order (:attr:`Simulation.keep_cell_order`)."""
 RunConfigResolver = Callable[[str, dict[str, Any]], dict[str, Any]]
 """``resolver(problem, parameters) -> sections``: the configuration-file sections of the problem
 called ``problem`` built with ``parameters`` (raises a :class:`VarsphError` when it cannot)."""
+
+REGIMES: tuple[type[Formulation], ...] = (NewtonianFormulation, RelativisticFormulation,
+                                          MilneFormulation)
+"""The formulations a snapshot can name (:meth:`Simulation.from_snapshot` finds them by
+their ``regime``)."""
 
 _run_config_resolver: RunConfigResolver | None = None
 
@@ -400,7 +407,8 @@ class Simulation:
         """Arrays of group ``Restart``: with ``PartType0`` they determine the continuation."""
         s = self.state
         return {"SmoothingLength": smoothing_guess, "Momenta": s.momenta, "Thermal": s.thermal,
-                "Alpha": s.alpha, "Entropy": s.entropy}
+                "Alpha": s.alpha, "Entropy": s.entropy,
+                "Work": None if s.work == 0.0 else np.array([s.work])}
 
     def diagnostics(self) -> dict[str, Any]:
         """Totals of the current state (see :func:`varsph.diagnostics.totals`; the formulation
@@ -591,7 +599,8 @@ class Simulation:
                       thermal=None if thermal is None else np.ascontiguousarray(thermal),
                       smoothing_length=rs["SmoothingLength"], ids=g["ParticleIDs"],
                       time=data["time"], step=data["step"], alpha=rs.get("Alpha"),
-                      entropy=None if "Entropy" not in rs else np.ascontiguousarray(rs["Entropy"]))
+                      entropy=None if "Entropy" not in rs else np.ascontiguousarray(rs["Entropy"]),
+                      work=float(rs["Work"][0]) if "Work" in rs else 0.0)
         integ = cfg["integrator"]
         kind = INTEGRATORS.get(integ.get("name", ""))
         sim = cls(domain, form, state, integrator=None if kind is None else kind(),

@@ -40,7 +40,8 @@ class State:
     ``ids`` are the particles' identifiers (``None``: ``0 .. N-1`` when a simulation takes the
     state). ``alpha`` is the per-particle viscosity parameter (``None`` without dissipation),
     ``entropy`` the entropy constants ``K`` the SR dual-energy scheme carries beside the energy
-    (``None`` otherwise). ``time`` and ``step`` say where the run is.
+    (``None`` otherwise). ``time`` and ``step`` say where the run is; ``work`` is the work
+    integral of an explicitly time-dependent Lagrangian (0 otherwise).
     """
 
     positions: np.ndarray
@@ -55,6 +56,10 @@ class State:
     """Per-particle viscosity parameter (``None`` without dissipation)."""
     entropy: np.ndarray | None = None
     """SR dual-energy entropy constants ``K`` (``None`` otherwise)."""
+    work: float = 0.0
+    """The work integral ``W = -int dH/dt dt`` of a Lagrangian that depends on the time
+    explicitly (Milne coordinates, SPEC_MILNE §2.3: the longitudinal ``p dV`` work), so that
+    ``H + W`` is conserved; 0 in the Newtonian and SR regimes."""
 
     @property
     def n(self) -> int:

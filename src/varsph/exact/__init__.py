@@ -7,7 +7,9 @@
 * :func:`sedov_xi0`, :func:`sedov_shock_radius`, :func:`sedov_solution`: the Sedov-Taylor blast
   for any adiabatic index in planar, cylindrical and spherical geometry;
 * :func:`gresho_velocity`, :func:`gresho_pressure`, :func:`gresho_solution`: the steady
-  Gresho-Chan vortex.
+  Gresho-Chan vortex;
+* :func:`bjorken_temperature`, :func:`gubser_ideal`, :func:`gubser_rho`: boost-invariant ideal
+  flows in Milne coordinates (SPEC_MILNE §7.4, §9).
 
 Only numpy and scipy are used; invalid input raises :class:`varsph.errors.ConfigError`.
 """
@@ -15,11 +17,15 @@ Only numpy and scipy are used; invalid input raises :class:`varsph.errors.Config
 from __future__ import annotations
 
 from .gresho import gresho_pressure, gresho_solution, gresho_velocity
+from .milne import bjorken_temperature, gubser_ideal, gubser_rho
 from .riemann import riemann_solution, riemann_star
 from .sedov import sedov_shock_radius, sedov_solution, sedov_xi0
 from .sr_riemann import sr_riemann_solution, sr_riemann_star
 
 __all__ = [
+    "bjorken_temperature",
+    "gubser_ideal",
+    "gubser_rho",
     "gresho_pressure",
     "gresho_solution",
     "gresho_velocity",

@@ -237,12 +237,15 @@ class SRRates:
     dentropy_dt: np.ndarray | None = None
     """Dual energy: ``dK/dt = (Gamma - 1) gamma n**(1 - Gamma) viscous_heating`` (SPEC §7), ``>= 0``
     [entropy constant / time]; ``None`` when the state carries no ``K``."""
+    power: float = 0.0
+    """``dH/dt`` at fixed ``(r, p)`` (:meth:`RelativisticFormulation.hamiltonian_rate`): 0 in
+    SR, the longitudinal work rate ``-sum nu P / sigma*`` in Milne coordinates."""
 
     def particle_arrays(self) -> list[np.ndarray | None]:
         """The per-particle arrays, those of :attr:`smoothing` and :attr:`primitives` included
         (some may be the same array, or ``None``)."""
         return ([getattr(self, f.name) for f in fields(self)
-                 if f.name not in ("smoothing", "primitives")]
+                 if f.name not in ("smoothing", "primitives", "power")]
                 + self.primitives.particle_arrays() + self.smoothing.particle_arrays())
 
 
@@ -518,11 +521,23 @@ class RelativisticFormulation(Formulation):
             return _per_particle("x", x, state.n), state.amounts, None
         return self._state_weights(domain, state)
 
+    def lab_density(self, nu: np.ndarray, y: np.ndarray, x: np.ndarray, t: float) -> np.ndarray:
+        """The lab-frame density ``N = nu y / x`` of the base quantity (SPEC §6.1) from the
+        kernel sums ``y`` of the weights ``x``, ``(N,)``; the SR Lagrangian does not depend on
+        ``t`` (a formulation in a time-dependent metric divides by its volume factor)."""
+        return nu * y / x
+
+    def hamiltonian_rate(self, nu: np.ndarray, prim: SRPrimitives, t: float) -> float:
+        """``dH/dt`` at fixed ``(r, p)``, the explicit time dependence of ``H = sum nu e``
+        (``-dL/dt``): 0 in SR, whose Lagrangian does not depend on ``t``."""
+        return 0.0
+
     def _recover(self, state: State, x: np.ndarray, sm: Smoothing,
-                 guess: np.ndarray | None) -> tuple[np.ndarray, SRPrimitives]:
-        """``N = nu y / x`` (SPEC §6.1) and the primitives recovered from it (SPEC §6.4)."""
+                 guess: np.ndarray | None, t: float = 0.0) -> tuple[np.ndarray, SRPrimitives]:
+        """``N`` (:meth:`lab_density`, SPEC §6.1) and the primitives recovered from it
+        (SPEC §6.4)."""
         self.density_evaluations += 1
-        N = state.amounts * sm.y / x  # SPEC §6.1
+        N = self.lab_density(state.amounts, sm.y, x, t)
         _check_density(N)
         return N, self.primitives(N, state.momenta, state.thermal, state.entropy, guess)
 
@@ -534,7 +549,7 @@ class RelativisticFormulation(Formulation):
         d = self.dimension
         diss = self.dissipation
         nu = state.amounts
-        N, prim = self._recover(state, x, sm, guess)
+        N, prim = self._recover(state, x, sm, guess, t)
         if diss is None:
             e, et = self.energy_per_base(prim, N)
         else:  # the state's own energy (SPEC §6.4: evolve e_tilde so the rest mass stays out)
@@ -582,6 +597,7 @@ class RelativisticFormulation(Formulation):
                         w=prim.w, e=density.e, e_tilde=density.e_tilde, sound_speed=c,
                         smoothing_length=sm.H, x=x, z=z, div_v=div_v, smoothing=sm,
                         primitives=prim)
+        rates.power = self.hamiltonian_rate(nu, prim, t)
         if diss is None:
             rates.dthermal_dt = np.zeros(n_p)
             return rates
@@ -681,25 +697,26 @@ class RelativisticFormulation(Formulation):
         """The engine's density pass and the recovery: ``(state, x, sm, N, prim)``."""
         state = self._check_state(State(positions, S, nu, thermal, H, entropy=entropy), False)
         _, x, _, sm = density_pass(self, domain, state, t, x=x, smoothing=smoothing, near=near)
-        N, prim = self._recover(state, x, sm, guess)
+        N, prim = self._recover(state, x, sm, guess, t)
         return state, x, sm, N, prim
 
     def velocity(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                  thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None,
                  smoothing: Smoothing | None = None, guess: np.ndarray | None = None,
-                 near: Smoothing | None = None) -> tuple[np.ndarray, Smoothing, SRPrimitives]:
+                 near: Smoothing | None = None, t: float = 0.0
+                 ) -> tuple[np.ndarray, Smoothing, SRPrimitives]:
         """``v = dH/dp`` (SPEC §6.2): the smoothing pass and the recovery, without the pair loop.
 
         Arguments as for :meth:`evaluate`. Returns ``(v, smoothing, primitives)``.
         """
         with threads_for(np.shape(nu)[0]):
             _, _, sm, _, prim = self._densities(domain, positions, S, nu, thermal, H, x,
-                                                smoothing, None, guess, near)
+                                                smoothing, None, guess, near, t)
         return prim.v, sm, prim
 
     def hamiltonian(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
                     thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None,
-                    rest_mass: bool = False) -> float:
+                    rest_mass: bool = False, t: float = 0.0) -> float:
         """``H = sum_a nu_a e_a`` (SPEC §6.2) at frozen weights ``x`` (if given).
 
         ``H`` is re-solved at the positions unless ``fixed_h``. With ``rest_mass=False`` the
@@ -711,24 +728,25 @@ class RelativisticFormulation(Formulation):
             et = _per_particle("thermal", thermal, nu.shape[0])
             return float(np.sum(nu * (self._energy_from_thermal(et) if rest_mass else et)))
         with threads_for(np.shape(nu)[0]):
-            state, _, _, N, prim = self._densities(domain, positions, S, nu, thermal, H, x, None)
+            state, _, _, N, prim = self._densities(domain, positions, S, nu, thermal, H, x, None,
+                                                   t=t)
             nu = state.amounts
         e, et = self.energy_per_base(prim, N)
         return float(np.sum(nu * (e if rest_mass else et)))
 
     def momentum_from_velocity(self, domain: Domain, positions: np.ndarray, v: np.ndarray,
                                nu: np.ndarray, thermal: np.ndarray | None,
-                               H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                               H: np.ndarray, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Initial canonical momenta ``S = gamma w(N / gamma) v`` for velocities ``v`` (SPEC §6.2).
 
         ``N`` is the density of :meth:`evaluate` (for the ``energy`` weight, that of its pre-pass
         ``x = nu``). Returns ``(S, H)`` with the solved support radii. ``|v| >= 1`` raises
         :class:`StateError`.
         """
-        S, H, _, _, _ = self._from_velocity(domain, positions, v, nu, thermal, H)
+        S, H, _, _, _ = self._from_velocity(domain, positions, v, nu, thermal, H, t)
         return S, H
 
-    def _from_velocity(self, domain, positions, v, nu, K, H):
+    def _from_velocity(self, domain, positions, v, nu, K, H, t=0.0):
         """:meth:`momentum_from_velocity`, also returning ``(N, v, K)`` (``K`` checked)."""
         pos = np.ascontiguousarray(positions, dtype=np.float64)
         v = np.ascontiguousarray(v, dtype=np.float64)
@@ -741,7 +759,7 @@ class RelativisticFormulation(Formulation):
             else:
                 x, z = self.reference.weights(nu, K, None, self.gamma or 1.0)
             sm = self.smooth(domain, pos, x, z, H)
-            N = nu * sm.y / x
+            N = self.lab_density(nu, sm.y, x, t)
         _check_density(N)
         speed = np.sqrt(np.sum(v * v, axis=1))
         bad = np.flatnonzero(~(speed < 1.0))
@@ -757,8 +775,8 @@ class RelativisticFormulation(Formulation):
         return (lor * w)[:, None] * v, sm.H, N, v, K
 
     def initial_conditions(self, domain: Domain, positions: np.ndarray, v: np.ndarray,
-                           nu: np.ndarray, K: np.ndarray | None,
-                           H: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+                           nu: np.ndarray, K: np.ndarray | None, H: np.ndarray,
+                           t: float = 0.0) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
         """Initial state ``(S, thermal, H)`` from velocities and entropy constants (SPEC §6.2).
 
         Parameters
@@ -780,7 +798,7 @@ class RelativisticFormulation(Formulation):
         (conformal) at the density ``N`` of the momenta (energy form; :func:`conserved_from_primitive`);
         and the solved ``H`` ``(N,)``.
         """
-        S, H, N, v, K = self._from_velocity(domain, positions, v, nu, K, H)
+        S, H, N, v, K = self._from_velocity(domain, positions, v, nu, K, H, t)
         if self.thermal == "entropy":
             return S, K, H
         n = N / lorentz_factor(v)
@@ -974,14 +992,15 @@ class RelativisticFormulation(Formulation):
                    fixed_h=f["fixed_h"], dissipation=diss, dual_energy=f.get("dual_energy", 0.0))
 
     def totals(self, domain: Domain, positions: np.ndarray, S: np.ndarray, nu: np.ndarray,
-               thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None) -> dict:
+               thermal: np.ndarray | None, H: np.ndarray, x: np.ndarray | None = None,
+               t: float = 0.0) -> dict:
         """Conserved totals: ``momentum = sum nu S`` ``(d,)``, ``angular_momentum = sum nu r x S``
         (scalar in 2-D, ``(3,)`` in 3-D, absent in 1-D), ``energy = sum nu e`` (rest mass
         excluded for the Gamma-law gas), and ``momentum_scale = sum |nu S|``,
         ``angular_momentum_scale = sum |nu r x S|`` for relative drifts."""
         p = np.asarray(nu)[:, None] * np.asarray(S)
         out = {"momentum": p.sum(axis=0), "momentum_scale": float(np.linalg.norm(p, axis=1).sum()),
-               "energy": self.hamiltonian(domain, positions, S, nu, thermal, H, x)}
+               "energy": self.hamiltonian(domain, positions, S, nu, thermal, H, x, t=t)}
         r = np.asarray(positions)
         if self.dimension == 2:
             L = r[:, 0] * p[:, 1] - r[:, 1] * p[:, 0]

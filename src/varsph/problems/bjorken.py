@@ -1,0 +1,95 @@
+"""Bjorken flow (SPEC_MILNE §9, §10 M4; VALIDATION.md H1): boost-invariant longitudinal expansion
+of a uniform fluid at rest in the transverse plane, in 2+1-D Milne coordinates.
+
+A periodic ``n x n`` lattice of side ``L`` [fm] at proper time ``tau0`` [fm], temperature
+``T0`` [GeV], conformal EOS. Each particle carries the entropy per unit rapidity
+``nu = s(T0) tau0 dx**2`` of its cell. The exact solution is ``T = T0 (tau0 / tau)**(1/3)``
+(:func:`varsph.exact.bjorken_temperature`); on the lattice every particle follows it to
+rounding, apart from the constant lattice-sum offset of ``sigma*`` (``SPEC_MILNE`` §9).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..engine.geometry import milne
+from ..errors import ConfigError
+from ..formulations.milne import HBARC, MilneFormulation
+from ..physics.eos import ConformalGas
+from ..simulation import Simulation
+from ..state import State
+from ._base import Problem, check_common
+from .lattice import cubic
+
+EOS_NAMES = ("conformal",)
+"""The equations of state the heavy-ion problems take by name (``eos``)."""
+
+MILNE_COMMON: dict[str, tuple[Any, str]] = {
+    "eos": ("conformal", "equation of state: conformal (eps = 3P = f T^4, f = 13.8997)"),
+    "reference": ("base", "volume weight: base (x = nu, the entropy per unit rapidity)"),
+}
+"""Parameters shared by the Milne problems."""
+
+PARAMETERS: dict[str, tuple[Any, str]] = {
+    "T0": (0.4, "initial temperature [GeV]"),
+    "tau0": (0.6, "initial proper time [fm]"),
+    "t_end": (10.0, "final proper time tau [fm]"),
+    **MILNE_COMMON,
+    "n": (20, "particles per side of the periodic lattice"),
+    "L": (2.0, "side of the periodic transverse box [fm]"),
+}
+
+
+def milne_formulation(p: dict[str, Any]) -> MilneFormulation:
+    """The :class:`MilneFormulation` a Milne problem's parameters ask for (named errors)."""
+    if p["eos"] not in EOS_NAMES:
+        raise ConfigError(f"eos must be one of {list(EOS_NAMES)}, got {p['eos']!r}")
+    if p["reference"] != "base":
+        raise ConfigError(f"the milne formulation takes reference 'base' (x = nu), got "
+                          f"{p['reference']!r}")
+    return MilneFormulation(kernel=p["kernel"], eos=ConformalGas(), eta=p["eta"])
+
+
+def milne_simulation(p: dict[str, Any], domain, pos: np.ndarray, v: np.ndarray, nu: np.ndarray,
+                     tau0: float) -> Simulation:
+    """A Milne simulation at ``tau0`` from transverse positions and velocities ``(N, 2)`` and the
+    entropies per unit rapidity ``nu`` ``(N,)``: ``S = gamma T v`` with ``T`` of the SPH
+    density (SPEC_MILNE §8.2)."""
+    form = milne_formulation(p)
+    H0 = _guess_h(pos, form.eta)
+    S, _, H = form.initial_conditions(domain, pos, v, nu, None, H0, t=tau0)
+    state = State(positions=pos, momenta=S, amounts=nu, thermal=None, smoothing_length=H,
+                  time=tau0)
+    return Simulation(domain, form, state, courant=p["courant"])
+
+
+def _guess_h(pos: np.ndarray, eta: float) -> np.ndarray:
+    """A starting guess of ``H``: ``eta`` times the mean spacing of the particles' bounding box."""
+    span = np.ptp(pos, axis=0)
+    area = float(np.prod(np.maximum(span, 1e-12)))
+    return np.full(pos.shape[0], eta * np.sqrt(area / pos.shape[0]))
+
+
+def build(p: dict[str, Any]) -> Simulation:
+    check_common(p, positive=("T0", "tau0", "L"))
+    if p["t_end"] <= p["tau0"]:
+        raise ConfigError(f"t_end (the final tau) must be > tau0 = {p['tau0']!r}, got {p['t_end']!r}")
+    if p["n"] < 4:
+        raise ConfigError(f"n must be >= 4, got {p['n']}")
+    n, L = p["n"], p["L"]
+    dx = L / n
+    pos = cubic((n, n), (0.0, 0.0), (L, L))
+    T0 = p["T0"] / HBARC  # [1/fm]
+    nu = np.full(pos.shape[0], ConformalGas().entropy_density(T0) * p["tau0"] * dx * dx)
+    domain = milne(2, box=[L, L], periodic=True)
+    return milne_simulation(p, domain, pos, np.zeros_like(pos), nu, p["tau0"])
+
+
+PROBLEM = Problem(
+    name="bjorken",
+    description="Bjorken flow: uniform boost-invariant expansion, 2+1-D Milne coordinates (M4)",
+    parameters=PARAMETERS,
+    builder=build,
+)

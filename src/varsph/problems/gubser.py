@@ -1,0 +1,68 @@
+"""Ideal Gubser flow (SPEC_MILNE §8.2, §9, §10 M6; VALIDATION.md H2): the boost-invariant,
+radially expanding conformal flow with an exact solution, in 2+1-D Milne coordinates.
+
+Particles sit at the cell centres of a square grid of spacing ``dx`` [fm] inside the disk
+``r <= R`` [fm] in open space, at proper time ``tau0`` [fm], with the exact velocity of
+:func:`varsph.exact.gubser_ideal` (``q`` [1/fm], ``T_hat0``) and the entropy per unit rapidity
+of their cell, ``nu = s(tau0, r) gamma tau0 dx**2`` ("cell" initial condition, §8.2); the
+momenta ``S = gamma T v`` take ``T`` from the SPH density.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..engine.geometry import milne
+from ..errors import ConfigError
+from ..exact import gubser_ideal
+from ..physics.eos import ConformalGas
+from ..simulation import Simulation
+from ._base import Problem, check_common
+from .bjorken import MILNE_COMMON, milne_simulation
+
+PARAMETERS: dict[str, tuple[Any, str]] = {
+    "q": (1.0, "Gubser's inverse length q [1/fm]"),
+    "T_hat0": (1.2, "dimensionless temperature T_hat at rho = 0"),
+    "dx": (0.1, "initial particle spacing [fm]"),
+    "tau0": (1.0, "initial proper time [fm]"),
+    "t_end": (2.0, "final proper time tau [fm]"),
+    "R": (3.0, "radius of the initial disk [fm]"),
+    **MILNE_COMMON,
+}
+
+
+def disk_cells(dx: float, R: float) -> np.ndarray:
+    """``(N, 2)`` centres of the square grid of spacing ``dx`` (cells symmetric about the
+    origin) that lie inside the disk ``r <= R``."""
+    m = int(np.ceil(R / dx))
+    c = (np.arange(-m, m) + 0.5) * dx
+    X, Y = np.meshgrid(c, c, indexing="ij")
+    pos = np.stack([X.ravel(), Y.ravel()], axis=1)
+    return np.ascontiguousarray(pos[np.hypot(pos[:, 0], pos[:, 1]) <= R])
+
+
+def build(p: dict[str, Any]) -> Simulation:
+    check_common(p, positive=("q", "T_hat0", "dx", "tau0", "R"))
+    if p["t_end"] <= p["tau0"]:
+        raise ConfigError(f"t_end (the final tau) must be > tau0 = {p['tau0']!r}, got {p['t_end']!r}")
+    if p["R"] < 4.0 * p["dx"]:
+        raise ConfigError(f"R must hold a few particles: R >= 4 dx, got R={p['R']!r}, dx={p['dx']!r}")
+    pos = disk_cells(p["dx"], p["R"])
+    r = np.hypot(pos[:, 0], pos[:, 1])
+    T, v_r = gubser_ideal(p["tau0"], r, p["q"], p["T_hat0"])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit = np.where(r[:, None] > 0.0, pos / r[:, None], 0.0)
+    v = v_r[:, None] * unit
+    gamma = 1.0 / np.sqrt(1.0 - v_r**2)
+    nu = ConformalGas().entropy_density(T) * gamma * p["tau0"] * p["dx"] ** 2  # SPEC_MILNE §8.2
+    return milne_simulation(p, milne(2), pos, v, nu, p["tau0"])
+
+
+PROBLEM = Problem(
+    name="gubser",
+    description="ideal Gubser flow: radial boost-invariant expansion with an exact solution (M6)",
+    parameters=PARAMETERS,
+    builder=build,
+)
