@@ -77,6 +77,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
               f"reference={sim.formulation.reference.name}, kernel={sim.formulation.kernel.name}, "
               f"t={sim.state.time:.4g} -> {t_end}"
               + (f" (restart from {args.restart})" if args.restart else ""))
+        if sim.notes:
+            print("initial conditions: " + ", ".join(
+                f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in sim.notes.items()))
     t0 = time.perf_counter()
     mon = cfg.settings["monitor"]
     run = cfg.settings["run"]

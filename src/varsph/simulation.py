@@ -111,6 +111,9 @@ class Simulation:
         self.log = DiagnosticsLog(domain.dimension)
         self.run_config: dict[str, Any] | None = None
         """The resolved configuration file contents, when built from one (stored in snapshots)."""
+        self.notes: dict[str, Any] = {}
+        """What the problem reports about its initial conditions (a heavy-ion event's
+        participants and eccentricities): printed by ``varsph run``, stored in snapshots."""
         self._resume: dict[str, Any] | None = None
         self._run_info: dict[str, Any] | None = None
         formulation.validate(domain, state)
@@ -606,6 +609,7 @@ class Simulation:
         sim = cls(domain, form, state, integrator=None if kind is None else kind(),
                   courant=integ["courant"], dt=integ["dt"], parameters=cfg.get("parameters"))
         sim.run_config = cfg.get("run_config")
+        sim.notes = dict(cfg.get("notes") or {})
         sim._resume = data["run"]
         rows = None
         csv_path = Path(path).parent / "diagnostics.csv"
@@ -635,6 +639,7 @@ class Simulation:
             "integrator": {"name": self.integrator.name, "courant": self.courant, "dt": self.dt},
             "parameters": self.parameters,
             "run_config": self.run_config,
+            "notes": self.notes,
         }
 
 

@@ -12,6 +12,7 @@ from .acoustic_wave import PROBLEM as _acoustic_wave
 from .bjorken import PROBLEM as _bjorken
 from .gresho import PROBLEM as _gresho
 from .gubser import PROBLEM as _gubser
+from .heavy_ion import PROBLEM as _heavy_ion
 from .kelvin_helmholtz import PROBLEM as _kelvin_helmholtz
 from .random_blob import PROBLEM as _random_blob
 from .sedov import PROBLEM as _sedov
@@ -24,7 +25,8 @@ from .sr_shock_tube import WALL_PROBLEM as _sr_wall_shock
 _REGISTRY: dict[str, Problem] = {
     p.name: p for p in (
         _shock_tube, _sedov, _gresho, _kelvin_helmholtz, _square, _acoustic_wave, _random_blob,
-        _sr_shock_tube, _sr_wall_shock, _sr_acoustic_wave, _bjorken, _gubser)
+        _sr_shock_tube, _sr_wall_shock, _sr_acoustic_wave, _bjorken, _gubser,
+        _heavy_ion)
 }
 
 DEFAULT = "shock_tube"
