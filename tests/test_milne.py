@@ -11,12 +11,15 @@ import pytest
 
 from varsph.engine.geometry import Domain, milne
 from varsph.errors import ConfigError
-from varsph.exact import bjorken_temperature, gubser_ideal
+from varsph.exact import bjorken_temperature
 from varsph.formulations.milne import HBARC, MilneFormulation
 from varsph.integrators import SRLeapfrog
 from varsph.problems import get
+from varsph.problems.bjorken import cooling_ratio, temperatures_by_id
+from varsph.problems.gubser import errors_against_exact
 from varsph.simulation import Simulation
 from varsph.state import State
+from varsph.validate import run_validation
 
 
 def _blob(dx=0.3, R=1.5, tau0=1.0, jitter=0.2, seed=3, h_tolerance=1e-10):
@@ -106,20 +109,18 @@ def test_bjorken_lattice_follows_the_exact_cooling_to_rounding():
     is 1 to <= 1e-12 (reference 2.7e-15), the lattice offset ``|T(tau0)/T0 - 1|`` <= 1e-3
     (8.2e-5) and ``max |K - K0| / H0`` <= 1e-3 (1.5e-4)."""
     sim = get("bjorken").build()
-    T0 = sim.rates().w.copy()
+    T0 = temperatures_by_id(sim)
     K0 = sim.diagnostics()["total"]
     worst_K = 0.0
     while sim.state.time < 10.0 - 1e-12:
         sim.step(min(sim.timestep(), 10.0 - sim.state.time))
         worst_K = max(worst_K, abs(sim.diagnostics()["total"] - K0) / abs(K0))
-    T = sim.rates().w
-    ratio = T / (T0 * np.cbrt(0.6 / sim.state.time)) - 1.0
-    assert np.max(np.abs(ratio)) <= 1e-12
+    assert np.max(np.abs(cooling_ratio(sim, T0))) <= 1e-12
     assert np.max(np.abs(HBARC * T0 / 0.4 - 1.0)) <= 1e-3
     assert worst_K <= 1e-3
     exact = bjorken_temperature(0.4, 0.6, 10.0)  # [GeV]: 0.156595 (SPEC_MILNE §7.4)
     assert abs(float(exact) - 0.156595) <= 1e-6
-    assert np.max(np.abs(HBARC * T / exact - 1.0)) <= 1e-3  # (the lattice offset)
+    assert np.max(np.abs(HBARC * sim.rates().w / exact - 1.0)) <= 1e-3  # (the lattice offset)
     assert np.max(np.abs(sim.state.momenta)) <= 1e-12
 
 
@@ -130,16 +131,8 @@ def _gubser_errors(dx: float) -> dict[str, float]:
     out: dict[str, float] = {}
     for tau in (1.5, 2.0):
         _tau_step(sim, tau)
-        r, s = sim.rates(), sim.state
-        rr = np.hypot(s.positions[:, 0], s.positions[:, 1])
-        T_ex, v_ex = gubser_ideal(tau, rr)
-        err = np.abs(r.w / T_ex - 1.0)
-        u_r = r.lorentz * np.sum(r.v * s.positions, axis=1) / np.maximum(rr, 1e-300)
-        du = np.abs(u_r - v_ex / np.sqrt(1.0 - v_ex**2))
-        core, ring = rr <= 1.0, np.abs(rr - 2.0) <= 0.1
-        out[f"T_core_{tau}"] = float(err[core].max())
-        out[f"T_ring_{tau}"] = float(err[ring].max())
-        out[f"u_ring_{tau}"] = float(du[ring].max())
+        for k, v in errors_against_exact(sim).items():
+            out[f"{k}_{tau}"] = v
     d = sim.diagnostics()
     out["K"] = abs(d["total"] - d0["total"]) / abs(d0["total"])
     out["momentum"] = float(np.max(np.abs(d["momentum"]))) / d["momentum_scale"]
@@ -212,3 +205,12 @@ def test_snapshot_fields_are_in_gev_and_fm():
     assert np.allclose(s, 4.0 / 3.0 * f_c * (T / HBARC) ** 3, rtol=1e-4)
     assert np.allclose(f["EnergyDensity"], 0.75 * s * T, rtol=1e-12)  # (eps = 3/4 T s)
     assert f["Velocities"].shape == (64, 2)
+
+
+def test_validate_bjorken_writes_its_report_and_figure(tmp_path):
+    """``varsph validate bjorken`` (quick): the report's table holds the M4 ratio and the
+    T(tau) figure is written."""
+    report = run_validation(["bjorken"], "quick", tmp_path)
+    text = report.read_text()
+    assert "bjorken" in text and "max |T/(T(tau0)(tau0/tau)^(1/3)) - 1|" in text
+    assert (tmp_path / "bjorken_T_tau.png").stat().st_size > 0

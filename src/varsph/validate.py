@@ -19,9 +19,12 @@ import numpy as np
 from . import problems
 from ._version import __version__
 from .errors import VarsphError, unknown_name
-from .exact import gresho_velocity, sedov_shock_radius, sedov_solution
+from .exact import bjorken_temperature, gresho_velocity, gubser_ideal, sedov_shock_radius, sedov_solution
+from .formulations.milne import HBARC
 from .problems.acoustic_wave import measure_sound_speed
+from .problems.bjorken import cooling_ratio, temperatures_by_id
 from .problems.gresho import azimuthal_velocity, l1_vphi
+from .problems.gubser import axis_ids, errors_against_exact, profile_on_x_axis
 from .problems.kelvin_helmholtz import growth_curve, growth_time
 from .problems.sedov import default_t_end, shock_radius
 from .problems.shock_tube import exact_profiles, l1_errors
@@ -59,7 +62,9 @@ def _plt():
 def _drifts(sim) -> dict[str, float]:
     out = {"momentum drift": sim.log.max_drift("momentum_drift"),
            "energy drift": sim.log.max_drift("energy_drift")}
-    if sim.log.rows and "angular_momentum_drift" in sim.log.rows[-1]:
+    # (a periodic box does not conserve angular momentum: its column is not a drift there)
+    if sim.log.rows and "angular_momentum_drift" in sim.log.rows[-1] \
+            and not sim.domain.periodic.any():
         out["ang. mom. drift"] = sim.log.max_drift("angular_momentum_drift")
     return out
 
@@ -396,6 +401,103 @@ def validate_sr_acoustic_wave(mode: str, out: Path) -> Section:
     return sec
 
 
+# ----------------------------------------------------------------------------- Milne
+def validate_bjorken(mode: str, out: Path) -> Section:
+    sec = Section("bjorken (SPEC_MILNE M4: 2+1-D Milne, periodic lattice, T0 = 0.4 GeV, "
+                  "conformal, tau 0.6 -> 10 fm)")
+    rows = []
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for n in ([10, 20] if mode == "quick" else [10, 20, 40]):
+        t0 = time.perf_counter()
+        sim = problems.get("bjorken").build(n=n)
+        T0 = temperatures_by_id(sim)
+        taus, T_mean, worst = [sim.state.time], [float(T0.mean())], 0.0
+
+        def record(s, taus=taus, T_mean=T_mean):
+            taus.append(s.state.time)
+            T_mean.append(float(s.rates().w.mean()))
+
+        sim.run(10.0, snapshots=0, callback=record)
+        worst = float(np.max(np.abs(cooling_ratio(sim, T0))))
+        rows.append({"n": n, "N": sim.state.n, "steps": sim.state.step,
+                     "max |T/(T(tau0)(tau0/tau)^(1/3)) - 1|": worst,
+                     "offset |T(tau0)/T0 - 1|": float(np.max(np.abs(HBARC * T0 / 0.4 - 1.0))),
+                     "T(10 fm) [GeV]": HBARC * T_mean[-1], **_drifts(sim),
+                     "wall s": time.perf_counter() - t0})
+        ax.plot(taus, HBARC * np.asarray(T_mean), "o", ms=2, label=f"varsph, {n}x{n}")
+    tt = np.geomspace(0.6, 10.0, 200)
+    ax.plot(tt, bjorken_temperature(0.4, 0.6, tt), "k-", lw=0.8, label="exact")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("tau [fm]")
+    ax.set_ylabel("T [GeV]")
+    ax.set_title("Bjorken flow: T(tau)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    sec.figures.append(out / "bjorken_T_tau.png")
+    fig.savefig(sec.figures[-1], dpi=110)
+    plt.close(fig)
+    sec.tables.append(("Lattice against the exact cooling (bounds: 1e-12, 1e-3, 1e-3)", rows))
+    return sec
+
+
+def validate_gubser(mode: str, out: Path) -> Section:
+    sec = Section("gubser (SPEC_MILNE M6, M6b: ideal Gubser flow, q = 1/fm, T_hat0 = 1.2, "
+                  "R = 3 fm, h = dx/4, tau 1 -> 2 fm)")
+    spacings = [0.2, 0.1, 0.05] if mode == "quick" else [0.2, 0.1, 0.05, 0.025]
+    rows, profiles = [], {}
+    for dx in spacings:
+        t0 = time.perf_counter()
+        sim = problems.get("gubser").build(dx=dx)
+        sim.dt = dx / 4.0
+        row: dict[str, Any] = {"dx": dx, "N": sim.state.n}
+        on_axis = axis_ids(sim)
+        for tau in (1.2, 1.5, 2.0):
+            sim.run(tau, snapshots=0)
+            e = errors_against_exact(sim)
+            if tau > 1.2:
+                row[f"T r<=1 tau={tau}"] = e["T_core"]
+                row[f"T r=2 tau={tau}"] = e["T_ring"]
+                row[f"u^r r=2 tau={tau}"] = e["u_ring"]
+            if dx == 0.1 or dx == spacings[-1]:
+                profiles[(dx, tau)] = profile_on_x_axis(sim, on_axis)
+        row.update(_drifts(sim))
+        row["wall s"] = time.perf_counter() - t0
+        rows.append(row)
+    key = "T r<=1 tau=2.0"
+    if len(rows) >= 2:
+        a, b = rows[1], rows[2] if len(rows) > 2 else rows[1]
+        order = float(np.log2(a[key] / b[key])) if b is not a else float("nan")
+        sec.notes.append(f"Order of the r <= 1, tau = 2 fm error between dx = {a['dx']} and "
+                         f"{b['dx']}: {order:.2f} (M6b: >= 1.2; reference 1.44).")
+    sec.tables.append(("Errors against the exact solution (M6 at dx = 0.1: 1.2e-2 / 3e-2, "
+                       "8e-3, 6e-3; M6b at 0.05: 1.2e-2, 3e-3)", rows))
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    xs = np.linspace(-3.5, 3.5, 400)
+    for (dx, tau), (x, T, ux) in sorted(profiles.items()):
+        T_ex, v_ex = gubser_ideal(tau, np.abs(xs))
+        mark = "." if dx == 0.1 else "+"
+        axes[0].plot(x, HBARC * T, mark, ms=3, label=f"dx={dx}, tau={tau}")
+        axes[1].plot(x, ux, mark, ms=3, label=f"dx={dx}, tau={tau}")
+        if dx == 0.1:
+            axes[0].plot(xs, HBARC * T_ex, "k-", lw=0.7)
+            axes[1].plot(xs, np.sign(xs) * v_ex / np.sqrt(1 - v_ex**2), "k-", lw=0.7)
+    axes[0].set_ylabel("T [GeV]")
+    axes[1].set_ylabel("u^x")
+    for ax in axes:
+        ax.set_xlabel("x [fm] (y = 0)")
+        ax.set_xlim(-3.2, 3.2)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Ideal Gubser flow along y = 0 (lines: exact)")
+    fig.tight_layout()
+    sec.figures.append(out / "gubser_profiles.png")
+    fig.savefig(sec.figures[-1], dpi=110)
+    plt.close(fig)
+    return sec
+
+
 VALIDATORS: dict[str, Callable[[str, Path], Section]] = {
     "shock_tube": validate_shock_tube,
     "sedov": validate_sedov,
@@ -406,6 +508,8 @@ VALIDATORS: dict[str, Callable[[str, Path], Section]] = {
     "sr_shock_tube": validate_sr_shock_tube,
     "sr_wall_shock": validate_sr_wall_shock,
     "sr_acoustic_wave": validate_sr_acoustic_wave,
+    "bjorken": validate_bjorken,
+    "gubser": validate_gubser,
 }
 
 

@@ -87,6 +87,20 @@ def build(p: dict[str, Any]) -> Simulation:
     return milne_simulation(p, domain, pos, np.zeros_like(pos), nu, p["tau0"])
 
 
+def cooling_ratio(sim: Simulation, T0: np.ndarray) -> np.ndarray:
+    """``T_a(tau) / (T_a(tau0) (tau0 / tau)**(1/3)) - 1`` per particle (SPEC_MILNE §10 M4),
+    with ``T0`` ``(N,)`` the particles' temperatures at ``tau0`` by particle id
+    (:func:`temperatures_by_id`)."""
+    return sim.rates().w / (T0[sim.ids] * np.cbrt(sim.parameters["tau0"] / sim.state.time)) - 1.0
+
+
+def temperatures_by_id(sim: Simulation) -> np.ndarray:
+    """``(N,)`` the particles' temperatures [1/fm] now, indexed by particle id."""
+    out = np.empty(sim.state.n)
+    out[sim.ids] = sim.rates().w
+    return out
+
+
 PROBLEM = Problem(
     name="bjorken",
     description="Bjorken flow: uniform boost-invariant expansion, 2+1-D Milne coordinates (M4)",

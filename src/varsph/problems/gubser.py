@@ -60,6 +60,41 @@ def build(p: dict[str, Any]) -> Simulation:
     return milne_simulation(p, milne(2), pos, v, nu, p["tau0"])
 
 
+def errors_against_exact(sim: Simulation) -> dict[str, float]:
+    """At the run's current ``tau``, against :func:`varsph.exact.gubser_ideal` at each
+    particle's position (the measures of SPEC_MILNE §9-§10 M6): ``T_core`` = max
+    ``|T/T_exact - 1|`` at ``r <= 1`` fm and ``T_core_mean`` its signed mean, ``T_ring`` the
+    max on ``r = 2 +- 0.1`` fm, ``u_ring`` the max ``|u^r - u^r_exact|`` there."""
+    p = sim.parameters
+    r_, s = sim.rates(), sim.state
+    rr = np.hypot(s.positions[:, 0], s.positions[:, 1])
+    T_ex, v_ex = gubser_ideal(s.time, rr, p["q"], p["T_hat0"])
+    err = r_.w / T_ex - 1.0
+    u_r = r_.lorentz * np.sum(r_.v * s.positions, axis=1) / np.maximum(rr, 1e-300)
+    du = np.abs(u_r - v_ex / np.sqrt(1.0 - v_ex**2))
+    core, ring = rr <= 1.0, np.abs(rr - 2.0) <= 0.1
+    return {"T_core": float(np.abs(err[core]).max()), "T_core_mean": float(err[core].mean()),
+            "T_ring": float(np.abs(err[ring]).max()), "u_ring": float(du[ring].max())}
+
+
+def axis_ids(sim: Simulation) -> np.ndarray:
+    """Ids of the particles of the two lattice rows nearest ``y = 0`` now (at the start: the
+    rows ``y = +-dx/2``); the radial flow keeps them near the axis."""
+    keep = np.abs(sim.state.positions[:, 1]) < 0.75 * sim.parameters["dx"]
+    return np.sort(sim.ids[keep])
+
+
+def profile_on_x_axis(sim: Simulation, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                   np.ndarray]:
+    """``(x [fm], T [1/fm], u^x)`` of the particles ``ids`` (:func:`axis_ids`), sorted by
+    ``x``."""
+    r_, s = sim.rates(), sim.state
+    keep = np.isin(sim.ids, ids)
+    o = np.argsort(s.positions[keep, 0])
+    return (s.positions[keep, 0][o], r_.w[keep][o],
+            (r_.lorentz[:, None] * r_.v)[keep, 0][o])
+
+
 PROBLEM = Problem(
     name="gubser",
     description="ideal Gubser flow: radial boost-invariant expansion with an exact solution (M6)",
