@@ -190,7 +190,9 @@ def test_bad_input_is_refused():
     with pytest.raises(ConfigError, match="reference"):
         get("gubser").build(reference="energy")
     with pytest.raises(ConfigError, match="eos"):
-        get("bjorken").build(eos="hotqcd")
+        get("bjorken").build(eos="nonsense")
+    with pytest.raises(ConfigError, match="conformal"):
+        get("gubser").build(eos="hotqcd")
     with pytest.raises(ConfigError, match="h_fraction"):
         MilneFormulation(h_fraction=0.0)
 

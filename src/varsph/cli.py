@@ -1,4 +1,4 @@
-"""Command-line interface: ``varsph list | run | config | plot | validate | bench``.
+"""Command-line interface: ``varsph list | run | config | plot | validate | bench | eos``.
 
 Errors of the :mod:`varsph.errors` kinds are printed as one line, without a traceback, and the
 process exits with status 2.
@@ -142,6 +142,18 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_eos(args: argparse.Namespace) -> int:
+    from .plotting import eos_table, plot_eos  # (start-up time: see the imports above)
+
+    rows = eos_table(args.name, args.T, tuple(args.window))
+    print(f"{'T [GeV]':>8} {'P/T^4':>10} {'e/T^4':>10} {'s/T^3':>10} {'c_s^2':>9}")
+    for r in rows:
+        print(f"{r['T']:8.4f} {r['p']:10.6f} {r['e']:10.6f} {r['s']:10.6f} {r['cs2']:9.6f}")
+    if args.plot:
+        print(f"wrote {plot_eos(args.plot, args.name, tuple(args.window))}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import SR_CASES, run_bench, run_sr_bench  # (start-up time: see the imports above)
 
@@ -226,6 +238,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --regime sr: baryon-ideal, entropy-ideal, baryon-dissipative or "
                    "entropy-dissipative (repeatable; default all)")
     p.set_defaults(func=_cmd_bench)
+    p = sub.add_parser("eos", help="print the equation of state (what the runs read: the table "
+                       "for hotqcd) and plot P/T^4, e/T^4, s/T^3, c_s^2 against T")
+    p.add_argument("name", nargs="?", default="hotqcd", help="hotqcd (default) or conformal")
+    p.add_argument("--T", type=float, nargs="+",
+                   default=[0.08, 0.1, 0.12, 0.14, 0.15, 0.16, 0.18, 0.2, 0.25, 0.3, 0.4, 0.5],
+                   help="temperatures [GeV] of the table")
+    p.add_argument("--window", type=float, nargs=2, default=[0.165, 0.2], metavar=("T_A", "T_B"),
+                   help="hotqcd: the join window [GeV] of hadron gas and lattice")
+    p.add_argument("--plot", metavar="FILE", help="also draw the EOS into this image file")
+    p.set_defaults(func=_cmd_eos)
     return ap
 
 

@@ -8,6 +8,7 @@ which reproduces a constant field exactly; a 3-D slice evaluates the same sum on
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,6 +21,8 @@ from .diagnostics import DiagnosticsLog
 from .engine.kernels import kernel_all, kernel_id
 from .errors import ConfigError, unknown_name
 from .io import Snapshot, load
+from .physics.eos import HBARC, ConformalGas
+from .physics.qcd_eos import JOIN_WINDOW, hadron_gas, hotqcd, qcd_eos
 
 if TYPE_CHECKING:  # pragma: no cover
     from .simulation import Simulation
@@ -271,3 +274,68 @@ def plot_diagnostics(run_dir: str | Path, path: str | Path | None = None) -> Pat
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def _named_eos(name: str, window: tuple[float, float]):
+    if name == "conformal":
+        return ConformalGas()
+    return qcd_eos(name, window=window)
+
+
+def eos_table(name: str, T: Sequence[float], window: tuple[float, float] = JOIN_WINDOW
+              ) -> list[dict[str, float]]:
+    """Rows ``{T [GeV], p = P/T**4, e = eps/T**4, s = s/T**3, cs2}`` of the EOS ``name``
+    (``"conformal"`` or a :func:`~varsph.physics.qcd_eos.qcd_eos` name) as the runs read it
+    (the table, for the QCD EOS)."""
+    eos = _named_eos(name, window)
+    T = np.asarray(T, dtype=np.float64)
+    if np.any(~(T > 0.0)):
+        raise ConfigError("temperatures must be > 0")
+    Tf = T / HBARC
+    s = eos.entropy_density(Tf)
+    if isinstance(eos, ConformalGas):
+        P, cs2 = eos.pressure(Tf), np.full(T.shape, 1.0 / 3.0)
+    else:
+        P, cs2 = eos.pressure_of_entropy(s), eos.sound_speed(s) ** 2
+    return [{"T": float(t), "p": float(p / tf**4), "e": float((tf * si - p) / tf**4),
+             "s": float(si / tf**3), "cs2": float(c)}
+            for t, tf, si, p, c in zip(T, Tf, s, P, cs2, strict=True)]
+
+
+def plot_eos(path: str | Path, name: str = "hotqcd",
+             window: tuple[float, float] = JOIN_WINDOW) -> Path:
+    """Draw ``P/T**4``, ``eps/T**4``, ``s/T**3`` and ``c_s**2`` of the EOS ``name`` against
+    ``T`` [GeV], with the HotQCD 2014 parametrisation and the hadron gas it is joined to."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    T = np.geomspace(0.07, 0.6, 300)
+    rows = eos_table(name, T, window)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for key, label in (("p", "P/T^4"), ("e", "e/T^4"), ("s", "s/T^3")):
+        axes[0].plot(T, [r[key] for r in rows], label=f"{label} ({name})")
+    axes[1].plot(T, [r["cs2"] for r in rows], label=f"c_s^2 ({name})")
+    if name != "conformal":
+        hot = T >= 0.13
+        lat = hotqcd(T[hot])
+        had = hadron_gas(T[T <= 0.2])
+        for key in ("p", "e", "s"):
+            axes[0].plot(T[hot], lat[key], "k:", lw=0.8)
+            axes[0].plot(T[T <= 0.2], had[key], "k--", lw=0.8)
+        axes[1].plot(T[hot], lat["cs2"], "k:", lw=0.8, label="HotQCD 2014")
+        axes[1].plot(T[T <= 0.2], had["cs2"], "k--", lw=0.8, label="hadron gas (PDG)")
+        for ax in axes:
+            ax.axvspan(*window, color="0.9", zorder=0)
+    for ax in axes:
+        ax.set_xlabel("T [GeV]")
+        ax.legend(fontsize=8)
+    axes[1].set_ylim(0.0, 0.36)
+    fig.suptitle(f"equation of state: {name}" + (f" (join window {window[0]}-{window[1]} GeV)"
+                                                 if name != "conformal" else ""))
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

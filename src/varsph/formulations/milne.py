@@ -37,13 +37,11 @@ from ..engine.geometry import Domain, MetricDomain
 from ..engine.smoothing import Smoothing
 from ..errors import ConfigError
 from ..integrators import MATCHES_ALL
-from ..physics.eos import ConformalGas
+from ..physics.eos import HBARC, ConformalGas
+from ..physics.qcd_eos import TabulatedEOS, qcd_eos
 from ..physics.recovery import SRPrimitives
 from ..state import State
 from .relativistic import RelativisticFormulation, SRDensity, SRRates
-
-HBARC = 0.1973269804
-"""``hbar c`` [GeV fm]: ``T [GeV] = HBARC T [1/fm]``, ``eps [GeV/fm**3] = HBARC eps [1/fm**4]``."""
 
 
 class MilneFormulation(RelativisticFormulation):
@@ -60,7 +58,9 @@ class MilneFormulation(RelativisticFormulation):
         kernel sees no ``tau``; the H constraint is SPEC §3.2 unchanged).
     eos:
         A ``mu_B = 0`` EOS in units of fm: :class:`~varsph.physics.eos.ConformalGas` (default:
-        ``eps = 3 P = f T**4``, ``f = 13.8997``, SPEC_MILNE §0).
+        ``eps = 3 P = f T**4``, ``f = 13.8997``, SPEC_MILNE §0) or a
+        :class:`~varsph.physics.qcd_eos.TabulatedEOS` (:func:`~varsph.physics.qcd_eos.qcd_eos`:
+        HotQCD 2014 joined to the hadron gas, SPEC_MILNE §5).
     h_fraction:
         Time-step cap ``dtau <= h_fraction min H`` (SPEC_MILNE §6: ``1/4``; a Bjorken run
         without such a cap went unstable at late ``tau``).
@@ -71,7 +71,7 @@ class MilneFormulation(RelativisticFormulation):
 
     regime = "milne"
 
-    def __init__(self, kernel: str = "M4", eos: ConformalGas | None = None,
+    def __init__(self, kernel: str = "M4", eos: ConformalGas | TabulatedEOS | None = None,
                  eta: float | None = None, h_tolerance: float = 1e-10, fixed_h: bool = False,
                  h_fraction: float = 0.25, expansion_fraction: float = 0.04) -> None:
         super().__init__(kernel, dimension=2, base="entropy", reference="base",
@@ -176,7 +176,7 @@ class MilneFormulation(RelativisticFormulation):
         """The formulation :meth:`to_dict` describes (``dimension`` must be 2)."""
         if dimension != 2:
             raise ConfigError(f"the milne formulation is 2+1-D, got dimension {dimension!r}")
-        return cls(kernel=f["kernel"], eos=ConformalGas(f["eos"]["f"]), eta=f["eta"],
+        return cls(kernel=f["kernel"], eos=milne_eos_from_dict(f["eos"]), eta=f["eta"],
                    h_tolerance=f["h_tolerance"], fixed_h=f["fixed_h"],
                    h_fraction=f.get("h_fraction", 0.25),
                    expansion_fraction=f.get("expansion_fraction", 0.04))
@@ -192,3 +192,12 @@ class MilneFormulation(RelativisticFormulation):
             "h_fraction": self.h_fraction,
             "expansion_fraction": self.expansion_fraction,
         }
+
+
+def milne_eos_from_dict(d: dict[str, Any]) -> ConformalGas | TabulatedEOS:
+    """The EOS a formulation's ``to_dict()["eos"]`` describes (the conformal gas, or a QCD
+    table rebuilt from its parameters: read from the on-disk cache when it is there)."""
+    if d["eos"] == "conformal":
+        return ConformalGas(d["f"])
+    return qcd_eos(d["eos"], window=tuple(d["window"]), mass_cut=d["mass_cut"],
+                   nodes=int(d["nodes"]))

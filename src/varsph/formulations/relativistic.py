@@ -38,6 +38,7 @@ from ..physics.dissipation import (
     terms_option,
 )
 from ..physics.eos import ConformalGas, SRIdealGas
+from ..physics.qcd_eos import TabulatedEOS
 from ..physics.recovery import (
     SREos,
     SRPrimitives,
@@ -162,6 +163,10 @@ def _sr_speeds_pass(off, nbr, pos, length, inv_length, wrap, props, par, out, nt
 
 
 BASES: dict[str, type] = {"baryon": SRIdealGas, "entropy": ConformalGas}
+"""The base quantities and their default EOS."""
+EOS_KINDS: dict[str, tuple[type, ...]] = {"baryon": (SRIdealGas,),
+                                          "entropy": (ConformalGas, TabulatedEOS)}
+"""The EOS types each base takes (a tabulated ``mu = 0`` EOS: ideal flow only)."""
 """Base quantity carried by the particles and the EOS family it goes with (SPEC §6.1)."""
 
 
@@ -311,8 +316,13 @@ class RelativisticFormulation(Formulation):
         self.reference: SRReference = get_sr_reference(reference)
         if eos is None:
             eos = BASES[key]()
-        if not isinstance(eos, BASES[key]):
-            raise ConfigError(f"base {key!r} needs an EOS of type {BASES[key].__name__}, got {eos!r}")
+        kinds = EOS_KINDS[key]
+        if not isinstance(eos, kinds):
+            raise ConfigError(f"base {key!r} needs an EOS of type "
+                              f"{' or '.join(k.__name__ for k in kinds)}, got {eos!r}")
+        if isinstance(eos, TabulatedEOS) and dissipation is not None:
+            raise ConfigError("a tabulated EOS runs ideal flow (the entropy form); the energy "
+                              "form with dissipation is written for the conformal gas")
         self.eos = eos
         if self.reference.name == "entropy_weighted" and key != "baryon":
             raise ConfigError("reference 'entropy_weighted' (x = nu K^(1/Gamma)) needs the Gamma-law "

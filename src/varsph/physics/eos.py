@@ -160,6 +160,9 @@ class SRIdealGas:
         return f"SRIdealGas(gamma={self.gamma!r})"
 
 
+HBARC = 0.1973269804
+"""``hbar c`` [GeV fm]: ``T [GeV] = HBARC T [1/fm]``, ``eps [GeV/fm**3] = HBARC eps [1/fm**4]``."""
+
 CONFORMAL_F_DEFAULT = np.pi**2 / 30.0 * 42.25
 """Default ``f`` of ``eps = f T**4``: the Stefan-Boltzmann value ``pi**2/30 * g`` with
 ``g = 2 (Nc**2 - 1) + 7/8 * 4 Nc Nf = 42.25`` for ``Nc = 3``, ``Nf = 2.5`` (VALIDATION.md,

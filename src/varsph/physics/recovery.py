@@ -29,8 +29,9 @@ import numpy as np
 from ..engine.threads import SERIAL_BELOW, n_threads
 from ..errors import ConfigError, ConvergenceError, StateError
 from .eos import ConformalGas, SRIdealGas, conformal_temperature, sr_ideal_enthalpy
+from .qcd_eos import TabulatedEOS, table_lnT
 
-SREos = SRIdealGas | ConformalGas
+SREos = SRIdealGas | ConformalGas | TabulatedEOS
 
 # Status codes returned by the compiled kernels (0 = recovered).
 OK = 0
@@ -52,6 +53,10 @@ _REASONS = {
 
 _KIND_GAMMA = 0
 _KIND_CONFORMAL = 1
+_KIND_TABLE = 2
+"""Compiled EOS kinds: Gamma-law (``par = Gamma``), conformal (``par = kappa``), tabulated
+``mu_B = 0`` (``tab`` = :attr:`~varsph.physics.qcd_eos.TabulatedEOS.tab`)."""
+_NO_TABLE = np.empty(0)
 _EPS = np.finfo(np.float64).eps
 
 
@@ -116,8 +121,18 @@ def _norm_row(S, i):
 
 
 @nb.njit(cache=True, inline="always")
-def _g_entropy(U, N, s, K, kind, par):
-    """``g(U) = U w(N / gamma) - |S|`` and ``g'(U)`` (SPEC §6.4)."""
+def _mu0_temperature(s, kind, par, tab):
+    """``(T, c_s**2)`` of a ``mu = 0`` EOS at entropy density ``s`` (conformal or table)."""
+    if kind == _KIND_TABLE:
+        lnT, cs2 = table_lnT(np.log(s), tab)
+        return np.exp(lnT), cs2
+    return conformal_temperature(s, par), 1.0 / 3.0
+
+
+@nb.njit(cache=True, inline="always")
+def _g_entropy(U, N, s, K, kind, par, tab):
+    """``g(U) = U w(N / gamma) - |S|`` and ``g'(U)`` (SPEC §6.4; SPEC_MILNE §4: ``g' = T (1 -
+    v**2 c_s**2)`` at ``mu = 0``)."""
     gam = np.sqrt(1.0 + U * U)
     n = N / gam
     v2 = (U / gam) ** 2
@@ -125,13 +140,13 @@ def _g_entropy(U, N, s, K, kind, par):
         w, h = sr_ideal_enthalpy(n, K, par)
         gp = w - (par - 1.0) * h * v2
     else:
-        w = conformal_temperature(n, par)
-        gp = w * (1.0 - v2 / 3.0)
+        w, cs2 = _mu0_temperature(n, kind, par, tab)
+        gp = w * (1.0 - v2 * cs2)
     return U * w - s, gp
 
 
 @nb.njit(cache=True)
-def _solve_U(N, s, K, kind, par, tol, max_iter, U0):
+def _solve_U(N, s, K, kind, par, tab, tol, max_iter, U0):
     """Newton with bisection fallback for ``U`` on the bracket of SPEC §6.4, from ``U0`` where
     it lies inside the bracket (a nearby state's ``U``), else from the bracket's lower end.
 
@@ -145,20 +160,20 @@ def _solve_U(N, s, K, kind, par, tol, max_iter, U0):
             return hi, OK, 0
         g_hi = 1.0
     else:
-        lo = s / conformal_temperature(N, par)
+        lo = s / _mu0_temperature(N, kind, par, tab)[0]
         hi = 2.0 * lo
-        g_hi, _ = _g_entropy(hi, N, s, K, kind, par)
+        g_hi, _ = _g_entropy(hi, N, s, K, kind, par, tab)
         for _ in range(2100):
             if g_hi > 0.0:
                 break
             lo = hi
             hi = 2.0 * hi
-            g_hi, _ = _g_entropy(hi, N, s, K, kind, par)
+            g_hi, _ = _g_entropy(hi, N, s, K, kind, par, tab)
         if not g_hi > 0.0:
             return hi, NO_BRACKET, 0
     U = U0 if lo < U0 < hi else lo
     for it in range(1, max_iter + 1):
-        g, gp = _g_entropy(U, N, s, K, kind, par)
+        g, gp = _g_entropy(U, N, s, K, kind, par, tab)
         if g == 0.0:
             return U, OK, it
         if g < 0.0:
@@ -191,8 +206,8 @@ def _input_status(N, s, K):
 
 
 @nb.njit(cache=True)
-def _recover_entropy_rows(i0, i1, N, S, K, kind, par, tol, max_iter, U0, v, lor, Uo, n, q,
-                          status, iters):
+def _recover_entropy_rows(i0, i1, N, S, K, kind, par, tab, tol, max_iter, U0, v, lor, Uo, n,
+                          q, status, iters):
     """Entropy-form recovery of the particles ``i0 <= i < i1`` (serial): fills every entry of
     their rows of ``v, gamma, U, n, q, status, iterations`` with ``q = w - 1 = Gamma u``
     (Gamma-law gas) or ``q = w = T`` (conformal gas) at the recovered ``n``. ``U0`` (``(N,)``
@@ -215,7 +230,8 @@ def _recover_entropy_rows(i0, i1, N, S, K, kind, par, tol, max_iter, U0, v, lor,
             continue
         ni = Ni
         if s != 0.0:
-            U, st, it = _solve_U(Ni, s, Ki, kind, par, tol, max_iter, U0[i] if warm else 0.0)
+            U, st, it = _solve_U(Ni, s, Ki, kind, par, tab, tol, max_iter,
+                                 U0[i] if warm else 0.0)
             status[i] = st
             iters[i] = it
             gam = np.sqrt(1.0 + U * U)
@@ -229,18 +245,18 @@ def _recover_entropy_rows(i0, i1, N, S, K, kind, par, tol, max_iter, U0, v, lor,
         if kind == _KIND_GAMMA:
             q[i] = sr_ideal_enthalpy(ni, Ki, par)[1]
         else:
-            q[i] = conformal_temperature(ni, par)
+            q[i] = _mu0_temperature(ni, kind, par, tab)[0]
 
 
 @nb.njit(cache=True, parallel=True)
-def _recover_entropy_kernel(N, S, K, kind, par, tol, max_iter, U0, nt, v, lor, Uo, n, q, status,
-                            iters):
+def _recover_entropy_kernel(N, S, K, kind, par, tab, tol, max_iter, U0, nt, v, lor, Uo, n, q,
+                            status, iters):
     """:func:`_recover_entropy_rows` for all particles on ``nt`` threads."""
     m = N.size
     chunk = (m + nt - 1) // nt
     for t in nb.prange(nt):
-        _recover_entropy_rows(t * chunk, min(m, (t + 1) * chunk), N, S, K, kind, par, tol,
-                              max_iter, U0, v, lor, Uo, n, q, status, iters)
+        _recover_entropy_rows(t * chunk, min(m, (t + 1) * chunk), N, S, K, kind, par, tab,
+                              tol, max_iter, U0, v, lor, Uo, n, q, status, iters)
 
 
 @nb.njit(cache=True, inline="always")
@@ -442,7 +458,7 @@ def _recover_dual_gamma_kernel(N, S, et, K, G, eta, tol, max_iter, nt):
                 n[i] = Ni
                 P[i] = Ki * Ni**G
                 continue
-            U, st, it = _solve_U(Ni, s, Ki, _KIND_GAMMA, G, tol, max_iter, 0.0)
+            U, st, it = _solve_U(Ni, s, Ki, _KIND_GAMMA, G, _NO_TABLE, tol, max_iter, 0.0)
             status[i] = st
             iters[i] = it
             gam = np.sqrt(1.0 + U * U)
@@ -500,8 +516,8 @@ def _raise_first(status: np.ndarray, N: np.ndarray, S: np.ndarray, extra: dict[s
 
 
 def _check_eos(eos: object) -> None:
-    if not isinstance(eos, SRIdealGas | ConformalGas):
-        raise ConfigError(f"eos must be SRIdealGas or ConformalGas, got {eos!r}")
+    if not isinstance(eos, SRIdealGas | ConformalGas | TabulatedEOS):
+        raise ConfigError(f"eos must be SRIdealGas, ConformalGas or TabulatedEOS, got {eos!r}")
 
 
 def recover_entropy(N: np.ndarray, S: np.ndarray, eos: SREos, K: np.ndarray | None = None, *,
@@ -550,19 +566,23 @@ def recover_entropy(N: np.ndarray, S: np.ndarray, eos: SREos, K: np.ndarray | No
         if K is None:
             raise ConfigError("recover_entropy with SRIdealGas needs the entropy constants K")
         Kp = _per_particle("K", K, m)
-        kind, par = _KIND_GAMMA, eos.gamma
+        kind, par, tab = _KIND_GAMMA, eos.gamma, _NO_TABLE
     else:
         if K is not None:
-            raise ConfigError("recover_entropy with ConformalGas takes no K (n is the entropy density)")
+            raise ConfigError(f"recover_entropy with {type(eos).__name__} takes no K (n is the "
+                              "entropy density)")
         Kp = np.zeros(m)
-        kind, par = _KIND_CONFORMAL, eos.kappa
+        if isinstance(eos, TabulatedEOS):
+            kind, par, tab = _KIND_TABLE, 0.0, eos.tab
+        else:
+            kind, par, tab = _KIND_CONFORMAL, eos.kappa, _NO_TABLE
     U0 = np.empty(0) if guess is None else _per_particle("guess", guess, m)
     # (outputs allocated here and filled row by row: on one thread the serial rows function
     # itself, which is faster there than the parallel kernel, measured: docs/engine.md)
     out = (np.empty(S.shape), np.empty(m), np.empty(m), np.empty(m), np.empty(m),
            np.empty(m, dtype=np.int8), np.empty(m, dtype=np.int32))
     nt = _threads(m)
-    args = (N, S, Kp, kind, par, float(tol), int(max_iter), U0)
+    args = (N, S, Kp, kind, par, tab, float(tol), int(max_iter), U0)
     if nt == 1:
         _recover_entropy_rows(0, m, *args, *out)
     else:
@@ -574,8 +594,8 @@ def recover_entropy(N: np.ndarray, S: np.ndarray, eos: SREos, K: np.ndarray | No
         u = q / eos.gamma
         return SRPrimitives(v=v, gamma=lor, U=U, n=n, P=eos.pressure(n, u), w=1.0 + q, u=u,
                             iterations=it)
-    return SRPrimitives(v=v, gamma=lor, U=U, n=n, P=eos.pressure(q), w=q, T=q, s=n.copy(),
-                        iterations=it)
+    P = eos.pressure_of_entropy(n) if kind == _KIND_TABLE else eos.pressure(q)
+    return SRPrimitives(v=v, gamma=lor, U=U, n=n, P=P, w=q, T=q, s=n.copy(), iterations=it)
 
 
 def recover_energy(N: np.ndarray, S: np.ndarray, eos: SREos, *, e_tilde: np.ndarray | None = None,

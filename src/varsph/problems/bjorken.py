@@ -18,16 +18,18 @@ from ..engine.geometry import milne
 from ..errors import ConfigError
 from ..formulations.milne import HBARC, MilneFormulation
 from ..physics.eos import ConformalGas
+from ..physics.qcd_eos import TabulatedEOS, qcd_eos
 from ..simulation import Simulation
 from ..state import State
 from ._base import Problem, check_common
 from .lattice import cubic
 
-EOS_NAMES = ("conformal",)
+EOS_NAMES = ("conformal", "hotqcd")
 """The equations of state the heavy-ion problems take by name (``eos``)."""
 
 MILNE_COMMON: dict[str, tuple[Any, str]] = {
-    "eos": ("conformal", "equation of state: conformal (eps = 3P = f T^4, f = 13.8997)"),
+    "eos": ("conformal", "equation of state: conformal (eps = 3P = f T^4, f = 13.8997) or "
+                         "hotqcd (HotQCD 2014 joined to the PDG hadron gas, tabulated)"),
     "reference": ("base", "volume weight: base (x = nu, the entropy per unit rapidity)"),
 }
 """Parameters shared by the Milne problems."""
@@ -42,14 +44,19 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
 }
 
 
-def milne_formulation(p: dict[str, Any]) -> MilneFormulation:
-    """The :class:`MilneFormulation` a Milne problem's parameters ask for (named errors)."""
+def milne_eos(p: dict[str, Any]) -> ConformalGas | TabulatedEOS:
+    """The EOS named by ``p["eos"]`` (:data:`EOS_NAMES`)."""
     if p["eos"] not in EOS_NAMES:
         raise ConfigError(f"eos must be one of {list(EOS_NAMES)}, got {p['eos']!r}")
+    return ConformalGas() if p["eos"] == "conformal" else qcd_eos(p["eos"])
+
+
+def milne_formulation(p: dict[str, Any]) -> MilneFormulation:
+    """The :class:`MilneFormulation` a Milne problem's parameters ask for (named errors)."""
     if p["reference"] != "base":
         raise ConfigError(f"the milne formulation takes reference 'base' (x = nu), got "
                           f"{p['reference']!r}")
-    return MilneFormulation(kernel=p["kernel"], eos=ConformalGas(), eta=p["eta"])
+    return MilneFormulation(kernel=p["kernel"], eos=milne_eos(p), eta=p["eta"])
 
 
 def milne_simulation(p: dict[str, Any], domain, pos: np.ndarray, v: np.ndarray, nu: np.ndarray,
@@ -82,7 +89,8 @@ def build(p: dict[str, Any]) -> Simulation:
     dx = L / n
     pos = cubic((n, n), (0.0, 0.0), (L, L))
     T0 = p["T0"] / HBARC  # [1/fm]
-    nu = np.full(pos.shape[0], ConformalGas().entropy_density(T0) * p["tau0"] * dx * dx)
+    s0 = float(milne_eos(p).entropy_density(np.array(T0)))
+    nu = np.full(pos.shape[0], s0 * p["tau0"] * dx * dx)
     domain = milne(2, box=[L, L], periodic=True)
     return milne_simulation(p, domain, pos, np.zeros_like(pos), nu, p["tau0"])
 

@@ -45,6 +45,8 @@ def disk_cells(dx: float, R: float) -> np.ndarray:
 
 def build(p: dict[str, Any]) -> Simulation:
     check_common(p, positive=("q", "T_hat0", "dx", "tau0", "R"))
+    if p["eos"] != "conformal":
+        raise ConfigError(f"Gubser flow is a solution for the conformal EOS; got eos={p['eos']!r}")
     if p["t_end"] <= p["tau0"]:
         raise ConfigError(f"t_end (the final tau) must be > tau0 = {p['tau0']!r}, got {p['t_end']!r}")
     if p["R"] < 4.0 * p["dx"]:

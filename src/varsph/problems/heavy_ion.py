@@ -25,7 +25,7 @@ from ..ics.trento import read_trento
 from ..physics.eos import ConformalGas
 from ..simulation import Simulation
 from ._base import Problem, check_common
-from .bjorken import MILNE_COMMON, milne_simulation
+from .bjorken import MILNE_COMMON, milne_eos, milne_simulation
 
 PARAMETERS: dict[str, tuple[Any, str]] = {
     "nucleus": ("Pb", "colliding nuclei: Pb (Pb-208) or Au (Au-197)"),
@@ -57,9 +57,14 @@ def event_grid(p: dict[str, Any]) -> EntropyGrid:
         grid = read_trento(p["trento_file"], event=p["trento_event"], step=p["dx"])
         norm = 1.0 if p["norm"] is None else p["norm"]
         if p["trento_grid"] == "energy":  # tau0 eps [GeV/fm^2] -> tau0 s through the EOS
-            eos = ConformalGas()
+            eos = milne_eos(p)
             eps = norm * grid.values / p["tau0"] / HBARC  # [1/fm^4]
-            s = eos.entropy_density(eos.temperature_from_energy_density(eps))
+            s = np.zeros_like(eps)
+            hot = eps > 0.0
+            if isinstance(eos, ConformalGas):
+                s[hot] = eos.entropy_density(eos.temperature_from_energy_density(eps[hot]))
+            else:
+                s[hot] = eos.entropy_of_energy_density(eps[hot])
             return EntropyGrid(s * p["tau0"], grid.step, grid.info)
         if p["trento_grid"] != "entropy":
             raise ConfigError(f"trento_grid must be 'entropy' or 'energy', got {p['trento_grid']!r}")
