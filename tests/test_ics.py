@@ -11,6 +11,7 @@ from varsph.ics.glauber import NUCLEI, glauber_event, sample_nucleus, sigma_nn
 from varsph.ics.grid import EntropyGrid, eccentricities
 from varsph.ics.trento import read_trento
 from varsph.problems import get
+from varsph.problems.heavy_ion import momentum_anisotropy
 
 
 def _synthetic_event(step=0.2, n=40):
@@ -147,3 +148,14 @@ def test_heavy_ion_bad_input():
         EntropyGrid(np.ones((4, 4)), 0.1).particles(threshold=1.5)
     with pytest.raises(ConfigError, match="cell"):
         EntropyGrid(np.full((4, 4), -1.0), 0.1)
+
+
+def test_flow_builds_up_along_the_short_axis():
+    """A mid-central event (b = 8 fm: the overlap is longer along y) develops a positive
+    momentum anisotropy ``<T^xx - T^yy> / <T^xx + T^yy>``, which is ~0 at the start (at
+    rest: only the pressure, isotropic)."""
+    sim = get("heavy_ion").build(dx=0.5, b=8.0, t_end=3.0)
+    assert abs(momentum_anisotropy(sim)) <= 1e-12
+    assert sim.notes["eps_2"] > 0.2
+    sim.run(3.0, snapshots=0)
+    assert momentum_anisotropy(sim) > 0.02

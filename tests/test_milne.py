@@ -40,18 +40,22 @@ def _tau_step(sim: Simulation, tau: float) -> None:
         sim.step(min(sim.dt, tau - sim.state.time))
 
 
-def test_forces_and_power_are_derivatives_of_the_hamiltonian():
-    """M1 by central differences (the complex-step check of the reference is sharper): with
+@pytest.mark.parametrize("generic", [False, True], ids=["x=z=nu", "x=nu*random"])
+def test_forces_and_power_are_derivatives_of_the_hamiltonian(generic):
+    """M1 by central differences (the complex-step check of the reference is sharper), for
+    ``x = z = nu`` and for a generic volume weight: with
     ``H(q, S, tau) = sum nu e``, ``nu dS/dtau = -dH/dq`` (the factor ``tau`` of §2.2), and the
     explicit ``dH/dtau`` at fixed ``(q, p)`` equals ``rates.power = -sum nu P / sigma*``
     (§2.3); the instantaneous sums (M2): ``sum nu dS/dtau``, the torque and
     ``sum nu de/dtau - dH/dtau`` vanish to rounding."""
     tau = 1.3
     form, dom, pos, S, nu, H = _blob(h_tolerance=1e-14)
-    rates = form.evaluate(dom, pos, S, nu, None, H, t=tau)
+    # (generic weights, SPEC §3.2: a frozen volume weight x, the constraint weight z = nu)
+    x = nu * np.random.default_rng(8).uniform(0.7, 1.3, nu.size) if generic else None
+    rates = form.evaluate(dom, pos, S, nu, None, H, x=x, t=tau)
 
     def ham(p=pos, t=tau):
-        return form.hamiltonian(dom, p, S, nu, None, rates.smoothing_length, t=t)
+        return form.hamiltonian(dom, p, S, nu, None, rates.smoothing_length, x=x, t=t)
 
     F = nu[:, None] * rates.dS_dt
     delta = 1e-5
@@ -216,3 +220,20 @@ def test_validate_bjorken_writes_its_report_and_figure(tmp_path):
     text = report.read_text()
     assert "bjorken" in text and "max |T/(T(tau0)(tau0/tau)^(1/3)) - 1|" in text
     assert (tmp_path / "bjorken_T_tau.png").stat().st_size > 0
+
+
+def test_varsph_run_writes_the_plots(tmp_path):
+    """``varsph run gubser`` and ``varsph run heavy_ion`` (coarse) write snapshots and their
+    temperature maps; an initial temperature above the QCD table is refused."""
+    from varsph.cli import main
+
+    assert main(["run", "gubser", "--set", "dx=0.3", "--set", "R=1.5", "--set", "t_end=1.1",
+                 "--out", str(tmp_path / "g"), "-q"]) == 0
+    assert (tmp_path / "g" / "final.png").stat().st_size > 0
+    assert main(["run", "heavy_ion", "--set", "dx=0.5", "--set", "t_end=0.8", "--set",
+                 "eos=hotqcd", "--out", str(tmp_path / "h"), "-q"]) == 0
+    assert (tmp_path / "h" / "final.png").stat().st_size > 0
+    snap = Simulation.from_snapshot(tmp_path / "h" / "snapshot_0005.h5")
+    assert snap.notes["npart"] > 0 and snap.formulation.eos.name == "hotqcd"
+    with pytest.raises(ConfigError, match="above the hotqcd EOS table"):
+        get("bjorken").build(eos="hotqcd", T0=1.5, n=6)

@@ -69,7 +69,17 @@ def milne_simulation(p: dict[str, Any], domain, pos: np.ndarray, v: np.ndarray, 
     S, _, H = form.initial_conditions(domain, pos, v, nu, None, H0, t=tau0)
     state = State(positions=pos, momenta=S, amounts=nu, thermal=None, smoothing_length=H,
                   time=tau0)
-    return Simulation(domain, form, state, courant=p["courant"])
+    sim = Simulation(domain, form, state, courant=p["courant"])
+    eos = form.eos
+    if isinstance(eos, TabulatedEOS):  # (the hottest particle must lie inside the table)
+        T = sim.rates().w
+        top = eos.info.get("table_T_range", [0.06, 0.95])[1]
+        i = int(np.argmax(T))
+        if HBARC * T[i] > top:
+            raise ConfigError(f"particle {i}: initial temperature {HBARC * T[i]:.4g} GeV is "
+                              f"above the {eos.name} EOS table (T <= {top} GeV); lower the "
+                              "initial temperature or normalisation")
+    return sim
 
 
 def _guess_h(pos: np.ndarray, eta: float) -> np.ndarray:

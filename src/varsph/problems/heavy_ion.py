@@ -95,6 +95,29 @@ def build(p: dict[str, Any]) -> Simulation:
     return sim
 
 
+def momentum_anisotropy(sim: Simulation) -> float:
+    """The momentum anisotropy ``eps_p = <T^xx - T^yy> / <T^xx + T^yy>`` of the transverse
+    plane at the run's ``tau``, with ``T^ij = (eps + P) u^i u^j + P delta^ij`` and ``<f> =
+    sum_a V_a f_a`` over the particles' coordinate areas ``V_a = nu_a / sigma*_a``."""
+    r = sim.rates()
+    u = r.lorentz[:, None] * r.v
+    eps_P = r.n * r.w  # (eps + P = T s at mu_B = 0)
+    Txx = eps_P * u[:, 0] ** 2 + r.P
+    Tyy = eps_P * u[:, 1] ** 2 + r.P
+    V = sim.state.amounts / (sim.state.time * r.N)  # (sigma* = tau N)
+    return float(np.sum(V * (Txx - Tyy)) / np.sum(V * (Txx + Tyy)))
+
+
+def run_until_cooler_than(sim: Simulation, T_GeV: float, tau_max: float = 30.0) -> int:
+    """Step ``sim`` until its hottest particle is below ``T_GeV`` [GeV] (or ``tau_max`` [fm]);
+    returns the steps taken."""
+    steps = 0
+    while HBARC * float(np.max(sim.rates().w)) >= T_GeV and sim.state.time < tau_max:
+        sim.step()
+        steps += 1
+    return steps
+
+
 PROBLEM = Problem(
     name="heavy_ion",
     description="a heavy-ion collision (Glauber or TRENTo event), ideal 2+1-D Milne hydrodynamics",
