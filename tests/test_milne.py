@@ -128,8 +128,8 @@ def test_bjorken_lattice_follows_the_exact_cooling_to_rounding():
     assert np.max(np.abs(sim.state.momenta)) <= 1e-12
 
 
-def _gubser_errors(dx: float) -> dict[str, float]:
-    sim = get("gubser").build(dx=dx)
+def _gubser_errors(dx: float, reference: str = "number") -> dict[str, float]:
+    sim = get("gubser").build(dx=dx, reference=reference)
     sim.dt = dx / 4.0
     d0 = sim.diagnostics()
     out: dict[str, float] = {}
@@ -143,23 +143,30 @@ def _gubser_errors(dx: float) -> dict[str, float]:
     return out
 
 
-def test_ideal_gubser_dx_0_1():
+@pytest.mark.parametrize("reference", ["base", "number"])
+def test_ideal_gubser_dx_0_1(reference):
     """M6 at dx = 0.1 fm (N = 2828, h = dx/4): T against the exact solution in the core at
     tau = 1.5 and 2 fm and on the ring r = 2 +- 0.1 at 2 fm, u^r on the ring at 1.5 fm, the
-    energy balance K and the momentum (reference 7.3e-3 / 1.94e-2; 5.6e-3; 2.6e-3; 2.2e-5;
-    5e-17). The bounds fail for the scheme without the factor tau (u^r 4.0e-2, K 2.1e-2) or
-    without grad-h (K 3.0e-4)."""
-    e = _gubser_errors(0.1)
+    energy balance K and the momentum. ``base`` (x = z = nu) is the scheme of the reference
+    implementation and reproduces its values (7.26e-3 / 1.94e-2; 5.63e-3; 2.58e-3; 2.2e-5;
+    3e-17); ``number`` (x = z = 1, the problems' default) measured 1.50e-2 at tau = 2 in the
+    core, 1.83e-3 on the ring, 1.90e-3 in u^r and 1.5e-5 in K. The bounds fail for the scheme
+    without the factor tau (u^r 4.0e-2, K 2.1e-2) or without grad-h (K 3.0e-4)."""
+    e = _gubser_errors(0.1, reference)
     assert e["T_core_1.5"] <= 1.2e-2 and e["T_core_2.0"] <= 3e-2, e
     assert e["T_ring_2.0"] <= 8e-3, e
     assert e["u_ring_1.5"] <= 6e-3, e
     assert e["K"] <= 1e-4, e
     assert e["momentum"] <= 1e-13, e
+    if reference == "base":  # (the reference implementation's numbers, SPEC_MILNE §9)
+        assert e["T_core_2.0"] == pytest.approx(1.94e-2, rel=0.02), e
+        assert e["T_ring_2.0"] == pytest.approx(5.63e-3, rel=0.02), e
 
 
 def test_ideal_gubser_dx_0_05_converges():
-    """M6b at dx = 0.05 fm (N = 11304): core and ring errors at tau = 2 fm and the order of the
-    core error between dx 0.1 and 0.05 (reference 7.2e-3, 1.6e-3, 1.44)."""
+    """M6b at dx = 0.05 fm (N = 11304), the default ``number`` weights: core and ring errors
+    at tau = 2 fm and the order of the core error between dx 0.1 and 0.05 (measured 5.94e-3,
+    1.27e-3, 1.34; the reference implementation 7.2e-3, 1.6e-3, 1.44)."""
     coarse, fine = _gubser_errors(0.1), _gubser_errors(0.05)
     assert fine["T_core_2.0"] <= 1.2e-2 and fine["T_ring_2.0"] <= 3e-3, fine
     order = np.log2(coarse["T_core_2.0"] / fine["T_core_2.0"])

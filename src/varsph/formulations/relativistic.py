@@ -907,7 +907,11 @@ class RelativisticFormulation(Formulation):
             speeds = self.pair_speeds(domain, pos, rates)  # (one pass for both limits)
         dt = self.cfl_timestep(domain, pos, rates, courant, pair_speeds=speeds)
         dt = min(dt, self.rate_limit(state, rates))
-        return min(dt, self.approach_timestep(domain, pos, rates, pair_speeds=speeds))
+        return min(dt, self.approach_timestep(domain, pos, rates, self.approach_fraction,
+                                              pair_speeds=speeds))
+
+    approach_fraction: float = 0.1
+    """The ``fraction`` of :meth:`approach_timestep` in a run's time step."""
 
     def rate_limit(self, state: State, rates: SRRates, fraction: float = 0.25) -> float:
         """Largest step that changes no particle's ``S`` by more than ``fraction (|S| + w)``, its

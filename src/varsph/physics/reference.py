@@ -99,9 +99,12 @@ class SRReference:
                                                                  variational, ``P = (y/gamma)^Gamma``
     ``energy``           nu_a e_a, frozen per evaluation nu_a    experimental: conservative, not
                                                                  exactly variational (SPEC 6.6)
+    ``number``           1                               1       particle number: ``N_a = nu_a
+                                                                 sum_b W_ab``, exactly variational
     ==================== =============================== ======= ===============================
 
-    The constraint weight is ``z = nu`` for all three: ``H`` follows the density of the base
+    The constraint weight is ``z = nu`` for the first three (``z = 1`` for ``number``, whose
+    ``H`` follows the particle number density): ``H`` follows the density of the base
     quantity and, as ``z`` is constant, stays a function of the positions alone (SPEC §3.2 allows
     any time-independent ``z``; ``z = x`` would tie ``H`` to ``e`` for the energy weight).
     """
@@ -116,6 +119,9 @@ class SRReference:
         (``energy`` only)."""
         if self.name == "base":
             return nu, nu
+        if self.name == "number":
+            one = np.ones_like(nu)
+            return one, one
         if self.name == "entropy_weighted":
             return nu * K ** (1.0 / gamma), nu
         return nu * e, nu  # energy
@@ -127,6 +133,8 @@ SR_REFERENCES: dict[str, SRReference] = {
         SRReference("base", "x = z = nu (the base quantity)"),
         SRReference("entropy_weighted", "x = nu K^(1/Gamma), z = nu (Gamma-law; smooth pressure)"),
         SRReference("energy", "x = nu e frozen per evaluation, z = nu (experimental, not variational)"),
+        SRReference("number", "x = z = 1 (particle number: N = nu sum W, smooth where the "
+                              "particles are evenly spaced)"),
     )
 }
 

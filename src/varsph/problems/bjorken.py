@@ -30,7 +30,9 @@ EOS_NAMES = ("conformal", "hotqcd")
 MILNE_COMMON: dict[str, tuple[Any, str]] = {
     "eos": ("conformal", "equation of state: conformal (eps = 3P = f T^4, f = 13.8997) or "
                          "hotqcd (HotQCD 2014 joined to the PDG hadron gas, tabulated)"),
-    "reference": ("base", "volume weight: base (x = nu, the entropy per unit rapidity)"),
+    "reference": ("number", "volume weight: number (x = z = 1: sigma* = nu sum W, the "
+                            "particle number density smoothed; Gubser core errors 0.77x, ring "
+                            "errors 0.3x those of base) or base (x = z = nu, SPEC_MILNE §2)"),
 }
 """Parameters shared by the Milne problems."""
 
@@ -53,10 +55,8 @@ def milne_eos(p: dict[str, Any]) -> ConformalGas | TabulatedEOS:
 
 def milne_formulation(p: dict[str, Any]) -> MilneFormulation:
     """The :class:`MilneFormulation` a Milne problem's parameters ask for (named errors)."""
-    if p["reference"] != "base":
-        raise ConfigError(f"the milne formulation takes reference 'base' (x = nu), got "
-                          f"{p['reference']!r}")
-    return MilneFormulation(kernel=p["kernel"], eos=milne_eos(p), eta=p["eta"])
+    return MilneFormulation(kernel=p["kernel"], eos=milne_eos(p), eta=p["eta"],
+                            reference=p["reference"])
 
 
 def milne_simulation(p: dict[str, Any], domain, pos: np.ndarray, v: np.ndarray, nu: np.ndarray,

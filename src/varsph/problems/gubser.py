@@ -29,6 +29,9 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "tau0": (1.0, "initial proper time [fm]"),
     "t_end": (2.0, "final proper time tau [fm]"),
     "R": (3.0, "radius of the initial disk [fm]"),
+    "lattice": ("square", "initial placement: square (cell centres of a square grid, SPEC_MILNE "
+                          "8.2) or rings (concentric rings of spacing dx, about dx apart along "
+                          "each ring: the radial flow keeps them rings)"),
     **MILNE_COMMON,
 }
 
@@ -43,6 +46,21 @@ def disk_cells(dx: float, R: float) -> np.ndarray:
     return np.ascontiguousarray(pos[np.hypot(pos[:, 0], pos[:, 1]) <= R])
 
 
+def disk_rings(dx: float, R: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(positions (N, 2), areas (N,))``: one particle at the centre (area ``pi (dx/2)**2``)
+    and rings ``k = 1, 2, ...`` of radius ``k dx <= R`` with ``round(2 pi k)`` particles each,
+    each holding its share of the annulus ``(k -+ 1/2) dx`` (rings turned by the golden angle
+    from one another)."""
+    pos, area = [np.zeros((1, 2))], [np.array([np.pi * (0.5 * dx) ** 2])]
+    for k in range(1, int(np.floor(R / dx + 1e-9)) + 1):
+        m = int(round(2.0 * np.pi * k))
+        phi = 2.0 * np.pi * (np.arange(m) / m + k * 0.3819660112501051)
+        r = k * dx
+        pos.append(np.stack([r * np.cos(phi), r * np.sin(phi)], axis=1))
+        area.append(np.full(m, 2.0 * np.pi * r * dx / m))
+    return np.ascontiguousarray(np.concatenate(pos)), np.concatenate(area)
+
+
 def build(p: dict[str, Any]) -> Simulation:
     check_common(p, positive=("q", "T_hat0", "dx", "tau0", "R"))
     if p["eos"] != "conformal":
@@ -51,14 +69,20 @@ def build(p: dict[str, Any]) -> Simulation:
         raise ConfigError(f"t_end (the final tau) must be > tau0 = {p['tau0']!r}, got {p['t_end']!r}")
     if p["R"] < 4.0 * p["dx"]:
         raise ConfigError(f"R must hold a few particles: R >= 4 dx, got R={p['R']!r}, dx={p['dx']!r}")
-    pos = disk_cells(p["dx"], p["R"])
+    if p["lattice"] == "square":
+        pos = disk_cells(p["dx"], p["R"])
+        area = np.full(pos.shape[0], p["dx"] ** 2)
+    elif p["lattice"] == "rings":
+        pos, area = disk_rings(p["dx"], p["R"])
+    else:
+        raise ConfigError(f"lattice must be 'square' or 'rings', got {p['lattice']!r}")
     r = np.hypot(pos[:, 0], pos[:, 1])
     T, v_r = gubser_ideal(p["tau0"], r, p["q"], p["T_hat0"])
     with np.errstate(invalid="ignore", divide="ignore"):
         unit = np.where(r[:, None] > 0.0, pos / r[:, None], 0.0)
     v = v_r[:, None] * unit
     gamma = 1.0 / np.sqrt(1.0 - v_r**2)
-    nu = ConformalGas().entropy_density(T) * gamma * p["tau0"] * p["dx"] ** 2  # SPEC_MILNE §8.2
+    nu = ConformalGas().entropy_density(T) * gamma * p["tau0"] * area  # SPEC_MILNE §8.2
     return milne_simulation(p, milne(2), pos, v, nu, p["tau0"])
 
 
