@@ -144,6 +144,8 @@ def test_heavy_ion_bad_input():
         hi.build(trento_file="/nonexistent/event.dat")
     with pytest.raises(ConfigError, match="norm"):
         hi.build(norm=-1.0)
+    with pytest.raises(ConfigError, match="b must be finite and >= 0"):
+        hi.build(b=-1.0)
     with pytest.raises(ConfigError, match="threshold"):
         EntropyGrid(np.ones((4, 4)), 0.1).particles(threshold=1.5)
     with pytest.raises(ConfigError, match="cell"):
