@@ -149,8 +149,8 @@ def test_ideal_gubser_dx_0_1(reference):
     tau = 1.5 and 2 fm and on the ring r = 2 +- 0.1 at 2 fm, u^r on the ring at 1.5 fm, the
     energy balance K and the momentum. ``base`` (x = z = nu) is the scheme of the reference
     implementation and reproduces its values (7.26e-3 / 1.94e-2; 5.63e-3; 2.58e-3; 2.2e-5;
-    3e-17); ``number`` (x = z = 1, the problems' default) measured 1.50e-2 at tau = 2 in the
-    core, 1.83e-3 on the ring, 1.90e-3 in u^r and 1.5e-5 in K. The bounds fail for the scheme
+    3e-17); ``number`` (x = z = 1, the problems' default) measured 1.51e-2 at tau = 2 in the
+    core, 1.82e-3 on the ring, 1.81e-3 in u^r and 2.2e-5 in K. The bounds fail for the scheme
     without the factor tau (u^r 4.0e-2, K 2.1e-2) or without grad-h (K 3.0e-4)."""
     e = _gubser_errors(0.1, reference)
     assert e["T_core_1.5"] <= 1.2e-2 and e["T_core_2.0"] <= 3e-2, e
@@ -165,7 +165,7 @@ def test_ideal_gubser_dx_0_1(reference):
 
 def test_ideal_gubser_dx_0_05_converges():
     """M6b at dx = 0.05 fm (N = 11304), the default ``number`` weights: core and ring errors
-    at tau = 2 fm and the order of the core error between dx 0.1 and 0.05 (measured 5.94e-3,
+    at tau = 2 fm and the order of the core error between dx 0.1 and 0.05 (measured 5.95e-3,
     1.27e-3, 1.34; the reference implementation 7.2e-3, 1.6e-3, 1.44)."""
     coarse, fine = _gubser_errors(0.1), _gubser_errors(0.05)
     assert fine["T_core_2.0"] <= 1.2e-2 and fine["T_ring_2.0"] <= 3e-3, fine
@@ -244,3 +244,20 @@ def test_varsph_run_writes_the_plots(tmp_path):
     assert snap.notes["npart"] > 0 and snap.formulation.eos.name == "hotqcd"
     with pytest.raises(ConfigError, match="above the hotqcd EOS table"):
         get("bjorken").build(eos="hotqcd", T0=1.5, n=6)
+
+
+def test_frozen_weights_keep_the_references_constraint_weight():
+    """The leapfrog evaluates with the volume weights frozen at the start of a step: those
+    evaluations are the plain ones (the same x and the reference's own z: ones for
+    ``number``), so the rates a step integrates are those the outputs report."""
+    sim = get("gubser").build(dx=0.3, R=1.5)
+    form, s = sim.formulation, sim.state
+    assert form.reference.name == "number"
+    x, _, sm = form.prepare(sim.domain, s.positions, s.momenta, s.amounts, None,
+                            s.smoothing_length, t=s.time)
+    frozen = form.evaluate(sim.domain, s.positions, s.momenta, s.amounts, None,
+                           s.smoothing_length, x=x, t=s.time)
+    plain = form.evaluate(sim.domain, s.positions, s.momenta, s.amounts, None,
+                          s.smoothing_length, t=s.time)
+    assert np.allclose(frozen.dS_dt, plain.dS_dt, rtol=0, atol=1e-13 * np.abs(plain.dS_dt).max())
+    assert np.allclose(frozen.w, plain.w, rtol=1e-13)

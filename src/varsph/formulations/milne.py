@@ -86,7 +86,7 @@ class MilneFormulation(RelativisticFormulation):
     def __init__(self, kernel: str = "M4", eos: ConformalGas | TabulatedEOS | None = None,
                  eta: float | None = None, h_tolerance: float = 1e-10, fixed_h: bool = False,
                  h_fraction: float = 0.25, expansion_fraction: float = 0.04,
-                 reference: str = "base", approach_fraction: float = 0.5) -> None:
+                 reference: str = "number", approach_fraction: float = 0.5) -> None:
         if reference not in MILNE_REFERENCES:
             raise ConfigError(f"the milne formulation takes reference {' or '.join(MILNE_REFERENCES)}"
                               f", got {reference!r}")
@@ -175,12 +175,15 @@ class MilneFormulation(RelativisticFormulation):
 
     def snapshot_fields(self, state: State, rates: SRRates) -> dict[str, np.ndarray]:
         """The SR fields (lengths in fm) plus ``Temperature`` [GeV], ``EntropyDensity``
-        ``s`` [1/fm**3], ``EnergyDensity`` ``eps`` [GeV/fm**3], with ``Pressure`` [GeV/fm**3]
-        and ``Velocities`` ``(v^x, v^y)`` (SPEC_MILNE §2, issue's snapshot layout)."""
+        ``s`` [1/fm**3], ``EnergyDensity`` ``eps`` [GeV/fm**3], with ``Pressure`` [GeV/fm**3],
+        ``InternalEnergy`` ``E = eps / s`` [GeV] and ``Velocities`` ``(v^x, v^y)``; the SR
+        fields ``Momentum`` ``S``, ``EnergyPerBase`` ``e`` and ``Enthalpy`` ``w = T`` stay
+        in 1/fm (SPEC_MILNE §2)."""
         fields = super().snapshot_fields(state, rates)
         s, T, P = rates.n, rates.w, rates.P
         fields.update({"Temperature": HBARC * T, "EntropyDensity": s,
-                       "EnergyDensity": HBARC * (T * s - P), "Pressure": HBARC * P})
+                       "EnergyDensity": HBARC * (T * s - P), "Pressure": HBARC * P,
+                       "InternalEnergy": HBARC * (T - P / s)})  # (E = eps / s [GeV])
         return fields
 
     def internal_energy_of(self, domain: Domain, state: State, rates: SRRates,
@@ -198,7 +201,7 @@ class MilneFormulation(RelativisticFormulation):
                    h_tolerance=f["h_tolerance"], fixed_h=f["fixed_h"],
                    h_fraction=f.get("h_fraction", 0.25),
                    expansion_fraction=f.get("expansion_fraction", 0.04),
-                   reference=f.get("reference", "base"),
+                   reference=f.get("reference", "number"),
                    approach_fraction=f.get("approach_fraction", 0.5))
 
     def to_dict(self) -> dict:

@@ -526,9 +526,11 @@ class RelativisticFormulation(Formulation):
 
     def weights(self, domain: Domain, state: State, t: float, x: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray, Smoothing | None]:
-        """``(x, z, pre)`` (:meth:`_state_weights`); with frozen ``x`` given, ``z = nu``."""
+        """``(x, z, pre)`` (:meth:`_state_weights`); with frozen ``x`` given, the reference's
+        constraint weight ``z`` (:meth:`~varsph.physics.reference.SRReference.constraint_weight`)."""
         if x is not None:
-            return _per_particle("x", x, state.n), state.amounts, None
+            return (_per_particle("x", x, state.n),
+                    self.reference.constraint_weight(state.amounts), None)
         return self._state_weights(domain, state)
 
     def lab_density(self, nu: np.ndarray, y: np.ndarray, x: np.ndarray, t: float) -> np.ndarray:

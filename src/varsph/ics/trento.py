@@ -61,7 +61,8 @@ def _inferred_step(values: np.ndarray, info: dict[str, Any], step: float | None,
     if step is not None and abs(inferred - step) > 1e-6 * step:
         raise ConfigError(f"{where}: the grid step inferred from mult, {inferred:.9g} fm, "
                           f"differs from the given step {step} fm (TRENTo's --grid-step)")
-    return inferred
+    # (the given step where they agree: the inferred one carries the file's rounding)
+    return inferred if step is None else float(step)
 
 
 def read_trento(path: str | Path, event: int = 0, step: float | None = None) -> EntropyGrid:

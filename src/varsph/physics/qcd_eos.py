@@ -12,8 +12,10 @@ reads are in the units of the Milne formulation: ``T`` in 1/fm, ``s`` in 1/fm**3
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import json
 import os
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -353,8 +355,12 @@ class TabulatedEOS:
         return np.exp(x)
 
     def entropy_density(self, T: np.ndarray) -> np.ndarray:
-        """``s(T)`` [1/fm**3], the inverse of :meth:`temperature` (Newton in ``ln s``)."""
-        lnT_target = np.log(np.asarray(T, dtype=np.float64))
+        """``s(T)`` [1/fm**3], the inverse of :meth:`temperature` (Newton in ``ln s``); ``T``
+        [1/fm] must be finite and > 0."""
+        T = np.asarray(T, dtype=np.float64)
+        if np.any(~(np.isfinite(T) & (T > 0.0))):
+            raise ConfigError("temperatures must be finite and > 0")
+        lnT_target = np.log(T)
         x = np.full(lnT_target.shape, self.x0 + 0.5 * self.dx * (self.nodes - 1))
         for _ in range(100):
             lnT, cs2, _ = self._eval(np.exp(x))
@@ -411,9 +417,13 @@ def qcd_eos(name: str = "hotqcd", window: tuple[float, float] = JOIN_WINDOW,
     ``~/.cache/varsph``) or built (a few seconds) and written there."""
     if name not in QCD_EOS_NAMES:
         raise ConfigError(f"unknown QCD EOS {name!r} (known: {', '.join(QCD_EOS_NAMES)})")
+    try:  # (the PDG list the hadron gas is built from comes with the package's version)
+        pdg = importlib.metadata.version("particle")
+    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a dependency
+        pdg = "none"
     key = json.dumps({"name": name, "window": [float(w) for w in window],
-                      "mass_cut": float(mass_cut), "nodes": int(nodes), "version": 1},
-                     sort_keys=True)
+                      "mass_cut": float(mass_cut), "nodes": int(nodes), "version": 1,
+                      "particle": pdg}, sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     path = _cache_dir() / f"eos_{name}_{digest}.npz"
     if cache and path.is_file():
@@ -422,7 +432,7 @@ def qcd_eos(name: str = "hotqcd", window: tuple[float, float] = JOIN_WINDOW,
                 info = json.loads(str(z["info"]))
                 return TabulatedEOS(name, float(z["x0"]), float(z["dx"]), z["lnT"], z["cs2"],
                                     z["lnP"], z["dlnP"], info)
-        except (OSError, ValueError, KeyError):
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile, ConfigError):
             pass  # (a damaged cache file is rebuilt)
     eos = table_from(JoinedQCD(window, mass_cut), name, nodes)
     eos.info.update({"window": [float(w) for w in window], "mass_cut": float(mass_cut)})

@@ -112,6 +112,11 @@ class SRReference:
     name: str
     description: str
 
+    def constraint_weight(self, nu: np.ndarray) -> np.ndarray:
+        """The constraint weight ``z`` ``(N,)``: ``nu``, or ones for ``number``; it depends on
+        the fixed amounts alone, so an integrator that freezes ``x`` keeps it."""
+        return np.ones_like(nu) if self.name == "number" else nu
+
     def weights(self, nu: np.ndarray, K: np.ndarray | None, e: np.ndarray | None,
                 gamma: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(x, z)``, each ``(N,)``, from ``nu``, the entropy constants ``K`` (Gamma-law

@@ -40,6 +40,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "tau0": (0.6, "initial proper time [fm]"),
     "t_end": (6.0, "final proper time tau [fm]"),
     **MILNE_COMMON,
+    "eos": ("hotqcd", "equation of state: hotqcd (HotQCD 2014 joined to the PDG hadron gas, "
+                      "tabulated) or conformal (eps = 3P = f T^4)"),
     "norm": (None, "entropy normalisation: Glauber entropy per unit rapidity per nucleon "
                    f"(default {NORM_DEFAULT:g}); factor on a TRENTo grid (default 1)"),
     "deposition": ("trento", "Glauber entropy: trento (norm sqrt(T_A T_B)) or participants "
