@@ -174,12 +174,15 @@ def test_ideal_gubser_dx_0_05_converges():
 
 
 def test_snapshot_restart_continues_bit_for_bit(tmp_path):
-    """A Milne run restarted from a snapshot (tau, the work integral W and the integrator kept)
-    continues as the uninterrupted run, bit for bit."""
+    """A Milne run restarted from a snapshot (tau, the work integral W and the integrator with
+    its settings kept) continues as the uninterrupted run, bit for bit."""
     full = get("gubser").build(dx=0.3, R=1.5, t_end=1.2)
+    full.integrator = SRLeapfrog(tol=1e-12)  # (a setting the restart must keep)
+    full.invalidate()
     full.run(1.2, tmp_path / "a", snapshots=2)
     half = Simulation.from_snapshot(tmp_path / "a" / "snapshot_0001.h5")
     assert half.state.time == pytest.approx(1.1) and half.state.work > 0.0
+    assert isinstance(half.integrator, SRLeapfrog) and half.integrator.tol == 1e-12
     assert half.formulation.regime == "milne"
     half.run(1.2, tmp_path / "b", snapshots=1)
     assert half.state.work == full.state.work

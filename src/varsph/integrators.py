@@ -29,6 +29,10 @@ class Integrator(Protocol):
 
     name: str
 
+    def settings(self) -> dict[str, Any]:
+        """The constructor's arguments (what a snapshot records, so that a restart builds
+        the same integrator)."""
+
     def init(self, form: Any, domain: Domain, state: State, t: float | None = None) -> None:
         """Forget what is carried: the next step starts from the state alone (a restart
         point; also after the state's arrays were changed by hand)."""
@@ -80,6 +84,9 @@ class Leapfrog:
     """
 
     name = "leapfrog"
+
+    def settings(self) -> dict[str, Any]:
+        return {}
 
     def __init__(self) -> None:
         self._step: Any = None
@@ -290,6 +297,9 @@ class SRLeapfrog(_SRCarry):
         self.tol = float(tol)
         self.max_iter = int(max_iter)
         self.warm = bool(warm)
+
+    def settings(self) -> dict[str, Any]:
+        return {"tol": self.tol, "max_iter": self.max_iter, "warm": self.warm}
         self.iterations: tuple[int, int] = (0, 0)
         """Iterations of the last step's kick and drift fixed points."""
         self._cache: dict | None = None  # the end of the last step (see step)
@@ -440,6 +450,9 @@ class SRHeun(_SRCarry):
 
     name = "sr_heun"
     _exact_after_step = True
+
+    def settings(self) -> dict[str, Any]:
+        return {}
 
     def __init__(self) -> None:
         self._cache = None  # (state arrays, rates) at the end of the last step

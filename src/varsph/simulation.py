@@ -606,7 +606,8 @@ class Simulation:
                       work=float(rs["Work"][0]) if "Work" in rs else 0.0)
         integ = cfg["integrator"]
         kind = INTEGRATORS.get(integ.get("name", ""))
-        sim = cls(domain, form, state, integrator=None if kind is None else kind(),
+        sim = cls(domain, form, state,
+                  integrator=None if kind is None else kind(**integ.get("settings", {})),
                   courant=integ["courant"], dt=integ["dt"], parameters=cfg.get("parameters"))
         sim.run_config = cfg.get("run_config")
         sim.notes = dict(cfg.get("notes") or {})
@@ -636,7 +637,8 @@ class Simulation:
             "varsph_version": __version__,
             "formulation": self.formulation.to_dict(),
             "domain": self.domain.to_dict(),
-            "integrator": {"name": self.integrator.name, "courant": self.courant, "dt": self.dt},
+            "integrator": {"name": self.integrator.name, "courant": self.courant, "dt": self.dt,
+                           "settings": self.integrator.settings()},
             "parameters": self.parameters,
             "run_config": self.run_config,
             "notes": self.notes,
