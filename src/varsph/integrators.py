@@ -297,14 +297,14 @@ class SRLeapfrog(_SRCarry):
         self.tol = float(tol)
         self.max_iter = int(max_iter)
         self.warm = bool(warm)
-
-    def settings(self) -> dict[str, Any]:
-        return {"tol": self.tol, "max_iter": self.max_iter, "warm": self.warm}
         self.iterations: tuple[int, int] = (0, 0)
         """Iterations of the last step's kick and drift fixed points."""
         self._cache: dict | None = None  # the end of the last step (see step)
         self._step_rates: SRRates | None = None
         self._rates: SRRates | None = None
+
+    def settings(self) -> dict[str, Any]:
+        return {"tol": self.tol, "max_iter": self.max_iter, "warm": self.warm}
 
     def _fixed_point(self, update, start, scale0, what):
         """Iterate ``X <- update(X)`` from ``start`` until the error of the last iterate is
