@@ -80,6 +80,11 @@ def test_joined_eos_is_thermodynamically_consistent(joined):
     high = T > 0.21
     assert np.allclose(th["I"][high], hotqcd(T[high])["I"], rtol=1e-6)
     assert np.all(th["cs2"] > 0.1) and np.all(th["cs2"] < 1.0 / 3.0)
+    # (the trace anomaly rises through the window, so c_s^2 has no spurious maximum there:
+    # matching 4 derivatives, as the Duke EOS does, gave a bump to 0.22 at 0.19 GeV)
+    window = (T > 0.166) & (T < 0.3)
+    assert np.all(np.diff(th["cs2"][window]) > 0.0)
+    assert np.all(th["dI_dlnT"][(T > 0.165) & (T < 0.2)] > 0.0)
 
 
 def test_table_against_the_eos(joined, table):

@@ -138,8 +138,11 @@ JOIN_WINDOW = (0.165, 0.200)
 class JoinedQCD:
     """The HRG below ``T_a`` joined to HotQCD 2014 above ``T_b`` through the trace anomaly
     (SPEC_MILNE §5.3): ``I`` from the HRG for ``T < T_a``, from HotQCD for ``T > T_b``, and on
-    the window the polynomial matching the value and the first four derivatives of each at
-    its end (a Krogh/Hermite interpolant); then ``p(T) = p_HRG(T_min) + int I/T dT`` with one
+    the window the polynomial matching the value and the first derivatives of each at
+    its end (a Krogh/Hermite interpolant; ``derivatives`` of them, default 2: the Duke EOS
+    matches 4, which with this hadron gas makes ``I`` overshoot and fall again in the window,
+    ``dI/dT`` down to -4.9 /GeV, and gives ``c_s**2`` a spurious bump to 0.22 at 0.19 GeV;
+    with 2 ``I`` rises monotonically through it); then ``p(T) = p_HRG(T_min) + int I/T dT`` with one
     cubic spline of ``I/T`` and its exact antiderivative, so that ``s = dP/dT`` and
     ``eps = T s - P`` hold by construction.
 
@@ -155,7 +158,8 @@ class JoinedQCD:
 
     def __init__(self, window: tuple[float, float] = JOIN_WINDOW,
                  mass_cut: float = HRG_MASS_CUT,
-                 T_range: tuple[float, float] = (0.05, 1.0), nodes: int = 3000) -> None:
+                 T_range: tuple[float, float] = (0.05, 1.0), nodes: int = 3000,
+                 derivatives: int = 2) -> None:
         from scipy.interpolate import CubicSpline, KroghInterpolator
 
         Ta, Tb = (float(v) for v in window)
@@ -174,7 +178,7 @@ class JoinedQCD:
         def lat_I(T):
             return hotqcd(T)["I"]
 
-        # value and four derivatives at each end from a local polynomial fit (both analytic)
+        # value and derivatives at each end from a local polynomial fit (both analytic)
         def derivs_exact(f, T0):
             h = 0.004
             u = np.linspace(-h, h, 41)
@@ -182,8 +186,12 @@ class JoinedQCD:
             fact = [1.0, 1.0, 2.0, 6.0, 24.0]
             return [fact[j] * float(c[j]) for j in range(5)]
 
-        da, db = derivs_exact(hrg_I, Ta), derivs_exact(lat_I, Tb)
-        krogh = KroghInterpolator([Ta] * 5 + [Tb] * 5, da + db)
+        if derivatives not in (1, 2, 3, 4):
+            raise ConfigError(f"derivatives matched at the join must be 1-4, got {derivatives!r}")
+        k = derivatives + 1
+        self.derivatives = int(derivatives)
+        da, db = derivs_exact(hrg_I, Ta)[:k], derivs_exact(lat_I, Tb)[:k]
+        krogh = KroghInterpolator([Ta] * k + [Tb] * k, da + db)
         T = np.geomspace(T_lo, T_hi, nodes)
         I = np.empty(T.shape)
         lo, mid, hi = T < Ta, (T >= Ta) & (T <= Tb), T > Tb
@@ -208,7 +216,8 @@ class JoinedQCD:
 
     def parameters(self) -> dict[str, Any]:
         return {"window": list(self.window), "mass_cut": self.mass_cut,
-                "T_range": list(self.T_range), "species": self.species_count}
+                "T_range": list(self.T_range), "species": self.species_count,
+                "derivatives": self.derivatives}
 
 
 # ---------------------------------------------------------------------------- the table
@@ -422,7 +431,7 @@ def qcd_eos(name: str = "hotqcd", window: tuple[float, float] = JOIN_WINDOW,
     except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a dependency
         pdg = "none"
     key = json.dumps({"name": name, "window": [float(w) for w in window],
-                      "mass_cut": float(mass_cut), "nodes": int(nodes), "version": 1,
+                      "mass_cut": float(mass_cut), "nodes": int(nodes), "version": 2,
                       "particle": pdg}, sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     path = _cache_dir() / f"eos_{name}_{digest}.npz"
