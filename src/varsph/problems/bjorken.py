@@ -19,7 +19,7 @@ from ..errors import ConfigError
 from ..formulations.milne import HBARC, MilneFormulation
 from ..physics.eos import ConformalGas
 from ..physics.qcd_eos import TabulatedEOS, qcd_eos
-from ..simulation import Simulation
+from ..simulation import Simulation, estimate_smoothing_length
 from ..state import State
 from ._base import Problem, check_common
 from .lattice import cubic
@@ -65,7 +65,7 @@ def milne_simulation(p: dict[str, Any], domain, pos: np.ndarray, v: np.ndarray, 
     entropies per unit rapidity ``nu`` ``(N,)``: ``S = gamma T v`` with ``T`` of the SPH
     density (SPEC_MILNE §8.2)."""
     form = milne_formulation(p)
-    H0 = _guess_h(pos, form.eta)
+    H0 = estimate_smoothing_length(domain, pos, form.eta)
     S, _, H = form.initial_conditions(domain, pos, v, nu, None, H0, t=tau0)
     state = State(positions=pos, momenta=S, amounts=nu, thermal=None, smoothing_length=H,
                   time=tau0)
@@ -80,13 +80,6 @@ def milne_simulation(p: dict[str, Any], domain, pos: np.ndarray, v: np.ndarray, 
                               f"above the {eos.name} EOS table (T <= {top} GeV); lower the "
                               "initial temperature or normalisation")
     return sim
-
-
-def _guess_h(pos: np.ndarray, eta: float) -> np.ndarray:
-    """A starting guess of ``H``: ``eta`` times the mean spacing of the particles' bounding box."""
-    span = np.ptp(pos, axis=0)
-    area = float(np.prod(np.maximum(span, 1e-12)))
-    return np.full(pos.shape[0], eta * np.sqrt(area / pos.shape[0]))
 
 
 def build(p: dict[str, Any]) -> Simulation:
