@@ -161,3 +161,31 @@ def test_flow_builds_up_along_the_short_axis():
     assert sim.notes["eps_2"] > 0.2
     sim.run(3.0, snapshots=0)
     assert momentum_anisotropy(sim) > 0.02
+
+
+def test_trento_energy_grid_is_converted_through_the_eos(tmp_path):
+    """A TRENTo grid of ``tau0 eps`` [GeV/fm^2] (``trento_grid = "energy"``) gives the particles
+    of the ``tau0 s`` grid it was made from, for the conformal gas and the QCD table."""
+    from varsph.physics.eos import HBARC, ConformalGas
+    from varsph.physics.qcd_eos import qcd_eos
+
+    grid = glauber_event("Pb", 5020.0, 6.0, seed=1, step=0.5)
+    tau0 = 0.6
+    for name, eos in (("conformal", ConformalGas()), ("hotqcd", qcd_eos("hotqcd"))):
+        s = grid.values / tau0
+        hot = s > 0.0
+        eps = np.zeros_like(s)
+        if name == "conformal":
+            T = eos.temperature(s[hot])
+            eps[hot] = T * s[hot] - eos.pressure(T)
+        else:
+            eps[hot] = eos.energy_density(s[hot])
+        info = {"b": 6.0, "npart": 1, "mult": grid.total(), "e2": 0.0, "e3": 0.0}
+        _write_text(tmp_path / "s.dat", grid.values, info)
+        ev = eps * tau0 * HBARC
+        _write_text(tmp_path / "e.dat", ev, {**info, "mult": float(ev.sum() * 0.25)})
+        a = get("heavy_ion").build(dx=0.5, t_end=1.0, eos=name, trento_file=str(tmp_path / "s.dat"))
+        b = get("heavy_ion").build(dx=0.5, t_end=1.0, eos=name, trento_file=str(tmp_path / "e.dat"),
+                                   trento_grid="energy")
+        oa, ob = np.lexsort(a.state.positions.T), np.lexsort(b.state.positions.T)
+        assert np.allclose(b.state.amounts[ob], a.state.amounts[oa], rtol=1e-12), name

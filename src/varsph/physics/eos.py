@@ -202,6 +202,11 @@ class ConformalGas:
         """``T = (eps / f)**(1/4)``."""
         return np.sqrt(np.sqrt(eps / self.f))
 
+    def entropy_of_energy_density(self, eps: np.ndarray) -> np.ndarray:
+        """``s(eps) = 4 kappa T**3`` at ``T = (eps / f)**(1/4)`` (the interface
+        :class:`~varsph.physics.qcd_eos.TabulatedEOS` shares)."""
+        return self.entropy_density(self.temperature_from_energy_density(eps))
+
     def entropy_density(self, T: np.ndarray) -> np.ndarray:
         """``s = 4 kappa T**3``."""
         return 4.0 * self.kappa * T**3

@@ -22,7 +22,6 @@ from ..formulations.milne import HBARC
 from ..ics.glauber import NORM_DEFAULT, glauber_event
 from ..ics.grid import EntropyGrid, eccentricities
 from ..ics.trento import read_trento
-from ..physics.eos import ConformalGas
 from ..simulation import Simulation
 from ._base import Problem, check_common
 from .bjorken import MILNE_COMMON, milne_eos, milne_simulation
@@ -63,10 +62,7 @@ def event_grid(p: dict[str, Any]) -> EntropyGrid:
             eps = norm * grid.values / p["tau0"] / HBARC  # [1/fm^4]
             s = np.zeros_like(eps)
             hot = eps > 0.0
-            if isinstance(eos, ConformalGas):
-                s[hot] = eos.entropy_density(eos.temperature_from_energy_density(eps[hot]))
-            else:
-                s[hot] = eos.entropy_of_energy_density(eps[hot])
+            s[hot] = eos.entropy_of_energy_density(eps[hot])
             return EntropyGrid(s * p["tau0"], grid.step, grid.info)
         if p["trento_grid"] != "entropy":
             raise ConfigError(f"trento_grid must be 'entropy' or 'energy', got {p['trento_grid']!r}")
