@@ -225,6 +225,20 @@ _HEADER = 4  # tab = [x0, dx, n, c_floor, lnT(n), cs2(n), lnP(n), dlnP(n)]
 
 
 @nb.njit(cache=True, inline="always")
+def _hermite(f, m, dx, j, t):
+    """Cubic Hermite interpolant of the nodes' values ``f`` and slopes ``m`` (per unit ``x``)
+    in cell ``j`` at ``t = (x - x_j) / dx`` in ``[0, 1)``: its value and its ``d/dx``."""
+    t2 = t * t
+    t3 = t2 * t
+    f0, f1, m0, m1 = f[j], f[j + 1], m[j] * dx, m[j + 1] * dx
+    val = (2 * t3 - 3 * t2 + 1) * f0 + (t3 - 2 * t2 + t) * m0 + (-2 * t3 + 3 * t2) * f1 \
+        + (t3 - t2) * m1
+    der = ((6 * t2 - 6 * t) * f0 + (3 * t2 - 4 * t + 1) * m0 + (-6 * t2 + 6 * t) * f1
+           + (3 * t2 - 2 * t) * m1) / dx
+    return val, der
+
+
+@nb.njit(cache=True, inline="always")
 def table_lnT(x, tab):
     """``(ln T, c_s**2 = d ln T / d ln s)`` at ``x = ln s`` from the packed table ``tab``
     (cubic Hermite in the cell; above the table ``T ~ s**(1/3)``, below it ``T ~ s**c`` with
@@ -238,15 +252,7 @@ def table_lnT(x, tab):
     if u >= n - 1:
         return f[n - 1] + (x - x0 - (n - 1) * dx) / 3.0, 1.0 / 3.0
     j = int(u)
-    t = u - j
-    t2 = t * t
-    t3 = t2 * t
-    f0, f1, m0, m1 = f[j], f[j + 1], m[j] * dx, m[j + 1] * dx
-    val = (2 * t3 - 3 * t2 + 1) * f0 + (t3 - 2 * t2 + t) * m0 + (-2 * t3 + 3 * t2) * f1 \
-        + (t3 - t2) * m1
-    der = ((6 * t2 - 6 * t) * f0 + (3 * t2 - 4 * t + 1) * m0 + (-6 * t2 + 6 * t) * f1
-           + (3 * t2 - 2 * t) * m1) / dx
-    return val, der
+    return _hermite(f, m, dx, j, u - j)
 
 
 @nb.njit(cache=True)
@@ -255,14 +261,14 @@ def _table_eval(x, tab):
     n = int(tab[2])
     x0, dx = tab[0], tab[1]
     off = _HEADER + 2 * n
+    f = tab[off:off + n]  # (ln P and its slope)
+    m = tab[off + n:off + 2 * n]
     lnT = np.empty(x.size)
     cs2 = np.empty(x.size)
     lnP = np.empty(x.size)
     for i in range(x.size):
         lnT[i], cs2[i] = table_lnT(x[i], tab)
         u = (x[i] - x0) / dx
-        f = tab[off:off + n]
-        m = tab[off + n:off + 2 * n]
         if u <= 0.0:  # (below: P = r s T with r = c / (1 + c), see TabulatedEOS)
             c = tab[3]
             lnP[i] = np.log(c / (1.0 + c)) + x[i] + lnT[i]
@@ -273,11 +279,7 @@ def _table_eval(x, tab):
             lnP[i] = np.log(np.exp(f[n - 1]) + 0.25 * (sT - sTe))
         else:
             j = int(u)
-            t = u - j
-            t2 = t * t
-            t3 = t2 * t
-            lnP[i] = (2 * t3 - 3 * t2 + 1) * f[j] + (t3 - 2 * t2 + t) * m[j] * dx \
-                + (-2 * t3 + 3 * t2) * f[j + 1] + (t3 - t2) * m[j + 1] * dx
+            lnP[i] = _hermite(f, m, dx, j, u - j)[0]
     return lnT, cs2, lnP
 
 
