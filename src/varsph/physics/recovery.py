@@ -360,6 +360,24 @@ def _energy_point(Ni, s, eti, G, max_iter):
     return Pi, gam, U2, st, it
 
 
+@nb.njit(cache=True, inline="always")
+def _energy_row(i, Ni, s, eti, G, max_iter, S, v, lor, Uo, n, P, status, iters):
+    """Energy-form recovery of particle ``i`` (Gamma-law, ``_energy_point``) into its rows of
+    ``v, gamma, U, n, P, status, iterations`` (left as they are where there is no root)."""
+    Pi, gam, U2, st, it = _energy_point(Ni, s, eti, G, max_iter)
+    status[i] = st
+    iters[i] = it
+    if st == ACAUSAL or st == NO_BRACKET:
+        return
+    Q = 1.0 + eti + Pi / Ni
+    for k in range(S.shape[1]):
+        v[i, k] = S[i, k] / Q
+    lor[i] = gam
+    Uo[i] = np.sqrt(U2)
+    n[i] = Ni / gam
+    P[i] = Pi
+
+
 @nb.njit(cache=True, parallel=True)
 def _recover_energy_gamma_kernel(N, S, et, G, max_iter, nt):
     """Energy-form Gamma-law recovery: ``(v, gamma, U, n, P, status, iterations)``."""
@@ -377,24 +395,10 @@ def _recover_energy_gamma_kernel(N, S, et, G, max_iter, nt):
             Ni = N[i]
             s = _norm_row(S, i)
             eti = et[i]
-            if not (np.isfinite(Ni) and np.isfinite(s) and np.isfinite(eti)):
-                status[i] = NON_FINITE
+            status[i] = NON_FINITE if not np.isfinite(eti) else _input_status(Ni, s, 0.0)
+            if status[i] != OK:
                 continue
-            if Ni <= 0.0:
-                status[i] = NON_POSITIVE_DENSITY
-                continue
-            Pi, gam, U2, st, it = _energy_point(Ni, s, eti, G, max_iter)
-            status[i] = st
-            iters[i] = it
-            if st == ACAUSAL or st == NO_BRACKET:
-                continue
-            Q = 1.0 + eti + Pi / Ni
-            for k in range(d):
-                v[i, k] = S[i, k] / Q
-            lor[i] = gam
-            Uo[i] = np.sqrt(U2)
-            n[i] = Ni / gam
-            P[i] = Pi
+            _energy_row(i, Ni, s, eti, G, max_iter, S, v, lor, Uo, n, P, status, iters)
     return v, lor, Uo, n, P, status, iters
 
 
@@ -440,18 +444,7 @@ def _recover_dual_gamma_kernel(N, S, et, K, G, eta, tol, max_iter, nt):
                 status[i] = ACAUSAL
                 continue
             if _cold_excess(s, eti) >= eta * eti:  # hot enough: energy form (conservative)
-                Pi, gam, U2, st, it = _energy_point(Ni, s, eti, G, max_iter)
-                status[i] = st
-                iters[i] = it
-                if st == ACAUSAL or st == NO_BRACKET:
-                    continue
-                Q = 1.0 + eti + Pi / Ni
-                for k in range(d):
-                    v[i, k] = S[i, k] / Q
-                lor[i] = gam
-                Uo[i] = np.sqrt(U2)
-                n[i] = Ni / gam
-                P[i] = Pi
+                _energy_row(i, Ni, s, eti, G, max_iter, S, v, lor, Uo, n, P, status, iters)
                 continue
             form[i] = 1  # cold and fast: entropy form from K
             if s == 0.0:
