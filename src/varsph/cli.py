@@ -12,7 +12,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import config, problems
+from . import config, problems, runner
 from ._version import __version__
 from .engine.memory import manage_process_heap
 from .errors import ConfigError, VarsphError
@@ -64,13 +64,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         path = args.target if _is_config_file(args.target) else None
         cfg = config.load(path, overrides, problem=None if path else args.target)
-        sim = problems.get(cfg.problem).build(**cfg.params)
-        if cfg.get("integrator", "dt") is not None:
-            sim.dt = cfg.get("integrator", "dt")
+        sim = runner.build(cfg)
         out = Path(args.out) if args.out else cfg.output_dir
         times = cfg.snapshot_times(sim.state.time)
-    sim.run_config = cfg.to_dict()
-    sim.run_config["output"]["dir"] = str(out)
     t_end = cfg.params["t_end"]
     if not args.quiet:
         print(f"varsph {__version__}: {cfg.problem}, N={sim.state_size}, d={sim.domain.dimension}, "
@@ -81,12 +77,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print("initial conditions: " + ", ".join(
                 f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in sim.notes.items()))
     t0 = time.perf_counter()
-    mon = cfg.settings["monitor"]
-    run = cfg.settings["run"]
-    sim.run(t_end, output=out, snapshots=cfg.params["snapshots"],
-            times=times,
-            diagnostics_every=run["diagnostics_every"], max_steps=run["max_steps"] or None,
-            monitor=mon, progress="off" if args.quiet else run["progress"], log_every=run["log_every"])
+    runner.execute(sim, cfg, out, times=times,
+                   progress="off" if args.quiet else cfg.settings["run"]["progress"])
     png = plot_state(sim, out / "final.png")
     log = sim.log
     if not args.quiet:

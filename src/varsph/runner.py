@@ -1,0 +1,44 @@
+"""One configured run: build the simulation a :class:`~varsph.config.RunConfig` describes and run
+it with its run-control settings.
+
+``varsph run`` and every event of an ensemble (:mod:`varsph.ensemble`) go through these two
+functions, so an event run inside an ensemble is the run ``varsph run`` makes of the same
+configuration (bit for bit with the same number of compiled-loop threads).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import problems
+from .config import RunConfig
+from .simulation import Simulation
+
+
+def build(cfg: RunConfig) -> Simulation:
+    """The simulation of ``cfg``: the problem built with its parameters and ``integrator.dt``."""
+    sim = problems.get(cfg.problem).build(**cfg.params)
+    if cfg.get("integrator", "dt") is not None:
+        sim.dt = cfg.get("integrator", "dt")
+    return sim
+
+
+def execute(sim: Simulation, cfg: RunConfig, out: Path, *, times: Sequence[float] | None,
+            progress: str = "off", recorded_dir: str | Path | None = None) -> Simulation:
+    """Run ``sim`` to ``cfg``'s ``t_end``, writing snapshots, ``diagnostics.csv`` and ``run.log``
+    to ``out``.
+
+    ``times`` are the absolute snapshot times (``None``: continue the schedule of a restart);
+    ``progress`` is the display mode (``run.progress`` when given as ``None``); ``recorded_dir``
+    is the output folder stored in the snapshots' configuration (default ``out``: an ensemble
+    writes an event into a temporary folder and records the folder it is renamed to).
+    """
+    sim.run_config = cfg.to_dict()
+    sim.run_config["output"]["dir"] = str(out if recorded_dir is None else recorded_dir)
+    mon = cfg.settings["monitor"]
+    run = cfg.settings["run"]
+    sim.run(cfg.params["t_end"], output=out, snapshots=cfg.params["snapshots"], times=times,
+            diagnostics_every=run["diagnostics_every"], max_steps=run["max_steps"] or None,
+            monitor=mon, progress=progress, log_every=run["log_every"])
+    return sim
