@@ -15,7 +15,7 @@ from pathlib import Path
 from . import config, problems, runner
 from ._version import __version__
 from .engine.memory import manage_process_heap
-from .errors import ConfigError, VarsphError
+from .errors import ConfigError, RunInterrupted, VarsphError
 from .simulation import Simulation
 
 # plotting, validate and bench are imported inside the commands that use them (start-up time,
@@ -78,7 +78,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in sim.notes.items()))
     t0 = time.perf_counter()
     runner.execute(sim, cfg, out, times=times,
-                   progress="off" if args.quiet else cfg.settings["run"]["progress"])
+                   progress="off" if args.quiet else cfg.settings["run"]["progress"],
+                   handle_signals=True)
     png = plot_state(sim, out / "final.png")
     log = sim.log
     if not args.quiet:
@@ -253,6 +254,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     manage_process_heap()  # (process-wide allocator settings: this process is varsph's own)
     try:
         return int(args.func(args))
+    except RunInterrupted as e:  # (SIGTERM, SIGINT: stopped after a step, with a restart point)
+        print(f"varsph: {e}", file=sys.stderr)
+        return 128 + e.signum
     except VarsphError as e:
         print(f"varsph: error: {e}", file=sys.stderr)
         return 2

@@ -9,7 +9,8 @@ A configuration file has one table per section::
     [dissipation]        # viscosity on/off, alpha_min, alpha_max, switch, alpha_u
     [integrator]         # courant, dt
     [output]             # dir, snapshots, times, interval
-    [run]                # t_end, max_steps, diagnostics_every, progress, log_every
+    [run]                # t_end, max_steps, diagnostics_every, progress, log_every,
+                         # checkpoint_every
     [monitor]            # conservation monitor: enabled, every, momentum, angular_momentum, energy
 
 Every key is optional. ``--set KEY=VALUE`` overrides a key given as ``section.key`` or, when the
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import ast
 import math
+import re
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -89,6 +91,58 @@ def _optional_positive(name: str, v: float | None) -> None:
         _positive(name, v)
 
 
+_DURATION_UNITS = {
+    "s": 1.0, "sec": 1.0, "secs": 1.0, "second": 1.0, "seconds": 1.0,
+    "m": 60.0, "min": 60.0, "mins": 60.0, "minute": 60.0, "minutes": 60.0,
+    "h": 3600.0, "hr": 3600.0, "hrs": 3600.0, "hour": 3600.0, "hours": 3600.0,
+    "d": 86400.0, "day": 86400.0, "days": 86400.0,
+}
+_DURATION_PART = re.compile(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*([a-z]+)\s*")
+_DURATION_FORMS = ('a number of seconds (1800), or numbers with units s, min, h, d '
+                   '("90s", "30min", "2h", "1h30min"); 0 or "" turns it off')
+
+
+def parse_duration(name: str, value: Any) -> float:
+    """A wall-clock duration in seconds from a configuration value.
+
+    ``value`` is a number of seconds (``1800``, ``"1800"``, ``"1e3"``) or a string of numbers
+    with units, summed: ``"90s"``, ``"30min"``, ``"2h"``, ``"1h30min"``, ``"1h 30m"``, ``"1.5d"``
+    (units ``s``/``sec``/``seconds``, ``m``/``min``/``minutes``, ``h``/``hr``/``hours``,
+    ``d``/``days``; case and spaces do not matter). ``0``, ``""``, ``"off"`` and ``"none"`` give
+    ``0.0`` (off). Anything else, negative or non-finite values raise :class:`ConfigError`
+    naming ``name`` (the key, e.g. ``"run.checkpoint_every"``) and the accepted forms.
+    """
+    def bad(why: str = "") -> ConfigError:
+        return ConfigError(f"{name} must be a wall-clock duration{why}: {_DURATION_FORMS}; "
+                           f"got {value!r}")
+
+    if isinstance(value, bool):
+        raise bad()
+    if isinstance(value, (int, float)):
+        seconds = float(value)
+    elif isinstance(value, str):
+        text = value.strip().lower()
+        if text in ("", "off", "none"):
+            return 0.0
+        try:
+            seconds = float(text)  # (plain seconds)
+        except ValueError:
+            seconds, pos = 0.0, 0
+            while pos < len(text):
+                m = _DURATION_PART.match(text, pos)
+                if m is None or m.group(2) not in _DURATION_UNITS:
+                    raise bad() from None
+                seconds += float(m.group(1)) * _DURATION_UNITS[m.group(2)]
+                pos = m.end()
+    else:
+        raise bad()
+    if not math.isfinite(seconds):
+        raise bad(" (finite)")
+    if seconds < 0:
+        raise bad(" (>= 0)")
+    return seconds
+
+
 # Run-control keys: section -> key -> (default, description, check). ``None`` defaults are
 # optional numbers ("auto"); list defaults are lists of numbers.
 RUN_KEYS: dict[str, dict[str, tuple[Any, str, Any]]] = {
@@ -106,6 +160,9 @@ RUN_KEYS: dict[str, dict[str, tuple[Any, str, Any]]] = {
         "progress": ("auto", "auto (a bar on a terminal, log lines otherwise), bar, log or off",
                      _progress_mode),
         "log_every": (10.0, "seconds between progress lines in the log", _positive),
+        "checkpoint_every": ("0", "wall-clock time between restart points `checkpoint.h5` "
+                             "(\"30min\", \"2h\", \"1h30min\", \"90s\" or seconds; 0: off)",
+                             parse_duration),
     },
     "monitor": {
         "enabled": (True, "check the drifts while running; false turns the monitor off", None),
@@ -134,6 +191,9 @@ def _coerce_run_key(section: str, key: str, value: Any) -> Any:
     name = f"{section}.{key}"
     if isinstance(default, list):
         return _coerce_times(name, value)
+    if check is parse_duration:  # (a string with units or a number of seconds, kept as given)
+        parse_duration(name, value)
+        return value.strip() if isinstance(value, str) else float(value)
     v = coerce(name, value, default)
     if check is not None:
         check(name, v)

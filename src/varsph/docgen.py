@@ -24,7 +24,8 @@ API = [
                            "Simulation.diagnostics", "Simulation.config", "Simulation.invalidate",
                            "Simulation.sort_particles"]),
     ("varsph.problems", ["get", "available", "Problem.build", "Problem.resolve"]),
-    ("varsph.config", ["load", "resolve", "parse_set", "default_toml", "to_toml", "RunConfig"]),
+    ("varsph.config", ["load", "resolve", "parse_set", "parse_duration", "default_toml", "to_toml",
+                       "RunConfig"]),
     ("varsph.state", ["State"]),
     ("varsph.engine.evaluation", ["evaluate", "Formulation", "ForceTable", "formulation_from_dict"]),
     ("varsph.integrators", ["Integrator", "Leapfrog", "SRLeapfrog", "SRHeun"]),
@@ -43,7 +44,7 @@ API = [
     ("varsph.engine.geometry", ["Domain", "MetricDomain", "milne", "geometry_from_dict"]),
     ("varsph.engine.neighbours", ["find_pairs"]),
     ("varsph.errors", ["VarsphError", "ConfigError", "StateError", "ConvergenceError",
-                       "ConservationError"]),
+                       "ConservationError", "RunInterrupted"]),
 ]
 """Modules and the public names documented in ``docs/api.md``."""
 

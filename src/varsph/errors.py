@@ -31,6 +31,24 @@ class ConservationError(VarsphError, RuntimeError):
     """The run-time conservation monitor found a drift above its threshold."""
 
 
+class RunInterrupted(VarsphError):
+    """A run stopped on request: SIGTERM or SIGINT arrived, the run finished the step it was
+    taking, wrote a restart point and stopped (``Simulation.run(..., handle_signals=True)``).
+
+    ``signum`` is the signal's number, ``checkpoint`` the restart point written (a path), or
+    ``None`` when the run had no output folder. ``varsph run`` exits with ``128 + signum``.
+    """
+
+    def __init__(self, message: str, signum: int, checkpoint: str | None = None) -> None:
+        super().__init__(message)
+        self.signum = int(signum)
+        self.checkpoint = checkpoint
+
+    def __reduce__(self) -> tuple[type, tuple[str, int, str | None]]:
+        # (picklable, e.g. from a worker process, although the constructor takes three arguments)
+        return type(self), (str(self), self.signum, self.checkpoint)
+
+
 def unknown_name(kind: str, name: str, known: Iterable[str]) -> ConfigError:
     """Build a :class:`ConfigError` for an unknown ``name`` with a did-you-mean suggestion."""
     known = sorted(known)

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import problems
-from .config import RunConfig
+from .config import RunConfig, parse_duration
 from .simulation import Simulation
 
 
@@ -25,7 +25,8 @@ def build(cfg: RunConfig) -> Simulation:
 
 
 def execute(sim: Simulation, cfg: RunConfig, out: Path, *, times: Sequence[float] | None,
-            progress: str = "off", recorded_dir: str | Path | None = None) -> Simulation:
+            progress: str = "off", recorded_dir: str | Path | None = None,
+            handle_signals: bool = False) -> Simulation:
     """Run ``sim`` to ``cfg``'s ``t_end``, writing snapshots, ``diagnostics.csv`` and ``run.log``
     to ``out``.
 
@@ -33,12 +34,18 @@ def execute(sim: Simulation, cfg: RunConfig, out: Path, *, times: Sequence[float
     ``progress`` is the display mode (``run.progress`` when given as ``None``); ``recorded_dir``
     is the output folder stored in the snapshots' configuration (default ``out``: an ensemble
     writes an event into a temporary folder and records the folder it is renamed to).
+    ``run.checkpoint_every`` sets the wall-clock time between restart points ``checkpoint.h5``;
+    ``handle_signals`` stops the run on SIGTERM or SIGINT after the current step, with a
+    restart point, raising :class:`~varsph.errors.RunInterrupted` (``varsph run``; see
+    :meth:`Simulation.run`).
     """
     sim.run_config = cfg.to_dict()
     sim.run_config["output"]["dir"] = str(out if recorded_dir is None else recorded_dir)
     mon = cfg.settings["monitor"]
     run = cfg.settings["run"]
+    every = parse_duration("run.checkpoint_every", run.get("checkpoint_every", 0))
     sim.run(cfg.params["t_end"], output=out, snapshots=cfg.params["snapshots"], times=times,
             diagnostics_every=run["diagnostics_every"], max_steps=run["max_steps"] or None,
-            monitor=mon, progress=progress, log_every=run["log_every"])
+            monitor=mon, progress=progress, log_every=run["log_every"],
+            checkpoint_every=every, handle_signals=handle_signals)
     return sim

@@ -5,6 +5,9 @@ regime (the formulation says which: :class:`~varsph.formulations.newtonian.Newto
 
 from __future__ import annotations
 
+import signal
+import threading
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -18,7 +21,14 @@ from .engine.geometry import Domain, geometry_from_dict
 from .engine.loops import displaced, permute_rows_in_place
 from .engine.smoothing import resum
 from .engine.threads import threads_for
-from .errors import ConfigError, ConservationError, ConvergenceError, StateError, VarsphError
+from .errors import (
+    ConfigError,
+    ConservationError,
+    ConvergenceError,
+    RunInterrupted,
+    StateError,
+    VarsphError,
+)
 from .formulations.milne import MilneFormulation
 from .formulations.newtonian import NewtonianFormulation
 from .formulations.relativistic import RelativisticFormulation
@@ -55,6 +65,58 @@ REGIMES: tuple[type[Formulation], ...] = (NewtonianFormulation, RelativisticForm
 their ``regime``)."""
 
 _run_config_resolver: RunConfigResolver | None = None
+
+CHECKPOINT_NAME = "checkpoint.h5"
+"""The restart point :meth:`Simulation.run` writes in its output folder every
+``checkpoint_every`` seconds of wall-clock time and when a signal stops it: one file,
+overwritten each time, removed when the run reaches its end time (its last snapshot is the
+restart point then)."""
+
+STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGTERM, signal.SIGINT)
+"""The signals that stop a run after its current step (``run(..., handle_signals=True)``)."""
+
+_wall_clock: Callable[[], float] = time.monotonic
+"""The clock [s] of ``checkpoint_every`` (a module attribute, so that a test can drive it)."""
+
+
+class _StopRequest:
+    """SIGTERM and SIGINT handlers for the duration of a run (a context manager).
+
+    A handler only records the signal (``signum``: the first one) and puts back the handler
+    that signal had before, so that a second one acts as it would without varsph (SIGTERM's
+    default ends the process at once, Python's SIGINT handler raises ``KeyboardInterrupt``).
+    The run checks ``signum`` after every step. Nothing is installed outside the main thread
+    (``signal.signal`` works only there: a Dask worker's thread, say), nor for a signal that
+    is ignored (``SIG_IGN``, as a shell leaves SIGINT for a command started with ``&``); the
+    previous handlers are back when the context ends.
+    """
+
+    def __init__(self, enabled: bool) -> None:
+        self.signum: int | None = None
+        self._enabled = enabled and threading.current_thread() is threading.main_thread()
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _StopRequest:
+        if self._enabled:
+            for sig in STOP_SIGNALS:
+                if signal.getsignal(sig) == signal.SIG_IGN:
+                    continue
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.signum is None:
+            self.signum = signum
+        self._restore(signum)
+
+    def _restore(self, sig: int) -> None:
+        if sig in self._previous:
+            previous = self._previous.pop(sig)
+            signal.signal(sig, signal.SIG_DFL if previous is None else previous)
+
+    def __exit__(self, *exc: object) -> None:
+        for sig in list(self._previous):
+            self._restore(sig)
 
 
 def set_run_config_resolver(resolver: RunConfigResolver | None) -> None:
@@ -116,6 +178,8 @@ class Simulation:
         participants and eccentricities): printed by ``varsph run``, stored in snapshots."""
         self._resume: dict[str, Any] | None = None
         self._run_info: dict[str, Any] | None = None
+        self._synced: tuple[np.ndarray, int, np.ndarray] | None = None
+        """(positions, step, guess) of the last :meth:`_sync` while nothing changed since."""
         formulation.validate(domain, state)
         self.integrator.init(formulation, domain, state, state.time)
 
@@ -322,6 +386,7 @@ class Simulation:
         elif displaced(o, _REORDER_WINDOW) * 8 <= o.size:  # (at most 1/8 of them out of it)
             return
         carried = self.integrator.carried_arrays()
+        self._synced = None
         permute_rows_in_place(self.state.particle_arrays() + (carried or []), o)
         if carried is None:
             self.integrator.init(self.formulation, self.domain, self.state, self.state.time)
@@ -347,6 +412,7 @@ class Simulation:
 
     def invalidate(self) -> None:
         """Forget cached rates (call after changing ``state`` arrays by hand)."""
+        self._synced = None
         self.integrator.init(self.formulation, self.domain, self.state, self.state.time)
 
     @property
@@ -374,6 +440,7 @@ class Simulation:
         state is restored on failure."""
         if dt is None:
             dt = self.timestep()
+        self._synced = None
         # the integrators replace the state's arrays, never write into them: sharing them is a
         # rollback point
         saved = self.state.shallow_copy()
@@ -433,6 +500,8 @@ class Simulation:
         monitor: Monitor | dict[str, Any] | bool | None = True,
         progress: str = "off",
         log_every: float = 10.0,
+        checkpoint_every: float | None = None,
+        handle_signals: bool = False,
     ) -> Simulation:
         """Advance to time ``t_end``.
 
@@ -459,9 +528,25 @@ class Simulation:
         progress, log_every:
             ``"off"``, ``"bar"``, ``"log"`` or ``"auto"`` (see :class:`~varsph.progress.Progress`),
             and the seconds between log lines.
+        checkpoint_every:
+            Wall-clock seconds between restart points ``checkpoint.h5`` in ``output``
+            (:data:`CHECKPOINT_NAME`: one file, overwritten each time), written after the first
+            step that ends that long after the start of the run or the last one; ``None`` or
+            ``0``: none. Removed when the run reaches ``t_end``.
+        handle_signals:
+            Stop on SIGTERM or SIGINT after the current step: write ``checkpoint.h5`` and
+            ``diagnostics.csv`` (with an output folder), log ``stopped by signal ...`` with the
+            command that continues the run, and raise :class:`~varsph.errors.RunInterrupted`.
+            A second signal of the same kind acts as it would without this. Only in the main
+            thread (elsewhere signals cannot be caught, and this does nothing).
 
         Every snapshot is a restart point: the rates are re-evaluated from the stored state before
-        it is written, so :meth:`from_snapshot` continues the run bit for bit. A step that fails
+        it is written (the run goes on from them), so :meth:`from_snapshot` continues the run bit
+        for bit. A checkpoint leaves the run as it is (so the run does not depend on when they
+        are written; to rounding for the symplectic leapfrog, whose next H solve then starts
+        from another guess); a run restarted from one starts from the exact rates of the stored
+        state, where the run went on from those its integrator carried, so the two agree to the
+        accuracy of the time integration, not bit for bit. A step that fails
         (non-finite values, negative density or pressure, an unconverged solve) stops the run after
         writing the last good state to ``last_good.h5``.
         """
@@ -474,6 +559,9 @@ class Simulation:
             raise ConfigError(f"t_end must be finite and greater than the current time {t0}, got {t_end!r}")
         if int(snapshots) < 0 or int(diagnostics_every) < 1:
             raise ConfigError("snapshots must be >= 0 and diagnostics_every >= 1")
+        every = 0.0 if checkpoint_every is None else float(checkpoint_every)
+        if not (np.isfinite(every) and every >= 0.0):
+            raise ConfigError(f"checkpoint_every must be finite and >= 0 seconds, got {checkpoint_every!r}")
         mon = Monitor.from_settings(monitor)
         eps = 1e-12 * max(1.0, abs(t_end))
         resume, self._resume = self._resume, None
@@ -492,7 +580,9 @@ class Simulation:
             out.mkdir(parents=True, exist_ok=True)
         prog = Progress(t0, t_end, progress, log_every,
                         None if out is None else out / "run.log")
-        with prog:
+        checkpoint = None if out is None else out / CHECKPOINT_NAME
+        with prog, _StopRequest(handle_signals) as stop:
+            last_checkpoint = _wall_clock()
             prog.info(f"varsph {__version__}: N={self.state_size}, d={self.domain.dimension}, "
                       f"t={t0:.6g} -> {t_end:.6g}, " + ("restart" if resume else "start"))
             if resume is None:
@@ -535,28 +625,81 @@ class Simulation:
                         self.log.write(out / "diagnostics.csv")
                         prog.info(f"t={self.state.time:.6g} step={self.state.step}: wrote {path.name}")
                     index += 1
-                if max_steps is not None and steps >= max_steps and self.state.time < t_end - eps:
+                going_on = self.state.time < t_end - eps
+                if stop.signum is not None and going_on:
+                    raise self._interrupted(stop.signum, out, prog)
+                if max_steps is not None and steps >= max_steps and going_on:
                     raise ConvergenceError(
                         f"run reached max_steps={max_steps} at t={self.state.time:.6g} < t_end={t_end}"
                     )
+                if every > 0.0 and checkpoint is not None and going_on \
+                        and _wall_clock() - last_checkpoint >= every:
+                    self._write_snapshot(checkpoint, sync=False)
+                    last_checkpoint = _wall_clock()
+                    prog.info(f"t={self.state.time:.6g} step={self.state.step}: wrote "
+                              f"{checkpoint.name} (restart point)")
             if out is not None:
                 self.log.write(out / "diagnostics.csv")
+                # (the last snapshot is the restart point now: a checkpoint before it is stale)
+                if checkpoint is not None:
+                    checkpoint.unlink(missing_ok=True)
+            if stop.signum is not None:
+                prog.info(f"{signal.Signals(stop.signum).name} arrived during the last step; "
+                          f"the run is complete")
             prog.info(f"done: t={self.state.time:.6g}, {steps} steps")
         return self
+
+    def _interrupted(self, signum: int, out: Path | None, prog: Any) -> RunInterrupted:
+        """The error that stops a run on a signal, after writing ``checkpoint.h5`` and
+        ``diagnostics.csv`` to ``out`` (when there is one) and logging where to restart."""
+        name = signal.Signals(signum).name
+        where = f"stopped by signal {name} at t={self.state.time:.6g} (step {self.state.step})"
+        path = None
+        if out is None:
+            msg = f"{where}; no output folder: nothing written"
+        else:
+            path = self._write_snapshot(out / CHECKPOINT_NAME, sync=False)
+            self.log.write(out / "diagnostics.csv")
+            msg = f"{where}; restart with: varsph run --restart {path}"
+        prog.info(msg)
+        return RunInterrupted(msg, signum, None if path is None else str(path))
 
     def _sync(self) -> np.ndarray:
         """Re-evaluate the step rates from the state alone (a restart point).
 
         Returns the smoothing lengths the H solve started from: together with the other state
         arrays they determine the rates exactly, so a run restarted from them repeats this one.
+        A second call with nothing changed in between (no step, :meth:`invalidate` or
+        reordering: a checkpoint at the step of a snapshot) returns the same guess and keeps
+        the rates, so that both files are the same restart point.
         """
-        guess = self.state.smoothing_length.copy()
+        if self._synced_here():
+            return self._synced[2]
+        s = self.state
+        guess = s.smoothing_length.copy()
         self.invalidate()
         self.rates()
+        self._synced = (s.positions, s.step, guess)
         return guess
 
-    def _write_snapshot(self, path: Path, index: int | None = None) -> Path:
-        guess = self._sync()
+    def _synced_here(self) -> bool:
+        """Whether :meth:`_sync` ran at this step with nothing changed since."""
+        return self._synced is not None and self._synced[0] is self.state.positions \
+            and self._synced[1] == self.state.step
+
+    def _write_snapshot(self, path: Path, index: int | None = None, sync: bool = True) -> Path:
+        """Write a restart point to ``path`` (``index``: its number in the schedule).
+
+        ``sync``: re-evaluate the rates from the state first (:meth:`_sync`): the run goes on
+        from those rates, so a run restarted from the file repeats it bit for bit (a numbered
+        snapshot, ``last_good.h5``). Without, the run is left as it is, so it does not depend on
+        when such files are written; a restart from one starts from the exact rates of the
+        state where the run went on from those its integrator carried (the predictor of
+        :class:`~varsph.integrators.Leapfrog` with dissipation: the continuations differ at
+        the level of the time-integration error) (``checkpoint.h5``).
+        """
+        # (after a snapshot at this step, a checkpoint is the same restart point)
+        guess = self._sync() if sync or self._synced_here() else self.state.smoothing_length.copy()
         if self._run_info is not None and index is not None:
             self._run_info["index"] = index
         info = dict(self._run_info or {})
