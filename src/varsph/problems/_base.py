@@ -107,6 +107,9 @@ class Problem:
     exact_1d:
         Optional ``exact_1d(params, x, t) -> {"density": .., "velocity": .., "pressure": ..}``:
         the exact solution along x of a 1-D problem, overlaid on the plots.
+    observables:
+        Optional ``observables(sim) -> {name: float}``: the numbers a finished run of this problem
+        is summarised by (one column each in an ensemble's summary table, :mod:`varsph.ensemble`).
     """
 
     name: str
@@ -115,6 +118,7 @@ class Problem:
     builder: Callable[[dict[str, Any]], Simulation] = field(repr=False)
     t_end_rule: Callable[[dict[str, Any]], float] | None = field(default=None, repr=False)
     exact_1d: Callable[..., dict[str, Any]] | None = field(default=None, repr=False)
+    observables: Callable[[Simulation], dict[str, float]] | None = field(default=None, repr=False)
 
     @property
     def defaults(self) -> dict[str, Any]:
@@ -135,6 +139,12 @@ class Problem:
         if out.get("t_end", 0.0) is None and self.t_end_rule is not None:
             out["t_end"] = float(self.t_end_rule(out))
         return out
+
+    def observe(self, sim: Simulation) -> dict[str, float]:
+        """The problem's observables of ``sim`` (empty when the problem defines none)."""
+        if self.observables is None:
+            return {}
+        return {str(k): float(v) for k, v in self.observables(sim).items()}
 
     def build(self, **params: Any) -> Simulation:
         """Build the simulation with ``params`` overriding the defaults."""

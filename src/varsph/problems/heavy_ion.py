@@ -106,6 +106,16 @@ def momentum_anisotropy(sim: Simulation) -> float:
     return float(np.sum(V * (Txx - Tyy)) / np.sum(V * (Txx + Tyy)))
 
 
+def observables(sim: Simulation) -> dict[str, float]:
+    """The event's initial participant number, eccentricities ``eps_2``, ``eps_3`` and entropy
+    per unit rapidity (from ``sim.notes``, fixed at the start), and the momentum anisotropy
+    ``eps_p`` (:func:`momentum_anisotropy`) and hottest temperature [GeV] at the run's ``tau``."""
+    out = {k: float(sim.notes[k]) for k in ("npart", "eps_2", "eps_3", "dS_deta") if k in sim.notes}
+    out["eps_p"] = momentum_anisotropy(sim)
+    out["T_max_GeV_final"] = float(HBARC * np.max(sim.rates().w))
+    return out
+
+
 def run_until_cooler_than(sim: Simulation, T_GeV: float, tau_max: float = 30.0) -> int:
     """Step ``sim`` until its hottest particle is below ``T_GeV`` [GeV] (or ``tau_max`` [fm]);
     returns the steps taken."""
@@ -121,4 +131,5 @@ PROBLEM = Problem(
     description="a heavy-ion collision (Glauber or TRENTo event), ideal 2+1-D Milne hydrodynamics",
     parameters=PARAMETERS,
     builder=build,
+    observables=observables,
 )

@@ -8,12 +8,13 @@ In 2-D/3-D the tube is a slab, periodic across, with a lattice in the transverse
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError
-from ..exact import riemann_solution
+from ..exact import riemann_solution, riemann_star
 from ..simulation import Simulation
 from ._base import Problem, check_common, dissipation_from
 
@@ -165,10 +166,34 @@ def l1_errors(sim: Simulation) -> dict[str, float]:
     return out
 
 
+def observables(sim: Simulation) -> dict[str, float]:
+    """The right star state's plateau: the mean density over the middle half of the region
+    between the contact and the right wave (the Sod post-shock plateau, exact 0.26557 for the
+    default states), its exact value, and the L1 errors of :func:`l1_errors`.
+
+    The plateau density is ``sum V_a rho_a / sum V_a`` over the particles in that interval
+    (``nan`` when it holds none, e.g. at very early times)."""
+    p, t = sim.parameters, sim.state.time
+    star = riemann_star(p["rho_left"], p["v_left"], p["P_left"], p["rho_right"], p["v_right"],
+                        p["P_right"], p["gamma"])
+    right = star["shock_speed_right"] if star["right_wave"] == "shock" else star["tail_speed_right"]
+    a, b = p["x0"] + star["v_star"] * t, p["x0"] + right * t
+    lo, hi = a + 0.25 * (b - a), b - 0.25 * (b - a)
+    r = sim.rates()
+    x = sim.state.positions[:, 0]
+    sel = (x > lo) & (x < hi)
+    V = sim.state.amounts[sel] / r.density[sel]
+    plateau = float(np.sum(V * r.density[sel]) / np.sum(V)) if sel.any() else math.nan
+    l1 = l1_errors(sim)
+    return {"plateau_density": plateau, "plateau_density_exact": float(star["rho_star_right"]),
+            "L1_rho": l1["rho"], "L1_v": l1["v"], "L1_P": l1["P"]}
+
+
 PROBLEM = Problem(
     name="shock_tube",
     description="Riemann problem for any two ideal-gas states (default Sod), 1-D tube or 3-D slab",
     parameters=PARAMETERS,
     builder=build,
     exact_1d=exact_mirrored,
+    observables=observables,
 )
