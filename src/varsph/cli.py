@@ -1,18 +1,21 @@
-"""Command-line interface: ``varsph list | run | config | plot | validate | bench | eos``.
+"""Command-line interface: ``varsph list | run | ensemble | config | plot | validate | bench | eos``.
 
 Errors of the :mod:`varsph.errors` kinds are printed as one line, without a traceback, and the
-process exits with status 2.
+process exits with status 2; a run stopped by SIGTERM or SIGINT exits with 128 + the signal
+number (143, 130); ``varsph ensemble`` exits with 1 when some event failed.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import config, problems, runner
+from . import config, ensemble, problems, runner
 from ._version import __version__
 from .engine.memory import manage_process_heap
 from .errors import ConfigError, RunInterrupted, VarsphError
@@ -93,6 +96,46 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ensemble(args: argparse.Namespace) -> int:
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    spec = ensemble.load(args.config)
+    mode = "off" if args.quiet else "auto"
+    say = (lambda msg: None) if args.quiet else (lambda msg: print(msg, flush=True))
+    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt) \
+        if threading.current_thread() is threading.main_thread() else None
+    try:
+        res = ensemble.run(spec, out=args.out or spec.out or Path("runs") / Path(args.config).stem,
+                           workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                           retry_failed=args.retry_failed, progress=mode, echo=say)
+    except KeyboardInterrupt as e:
+        signum = getattr(e, "signum", signal.SIGINT)
+        print(f"varsph: ensemble stopped by {signal.Signals(signum).name}; the events done so far "
+              "are kept: run the same command to continue", file=sys.stderr)
+        return 128 + int(signum)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    if not args.quiet:
+        print(f"{len(res.rows)} events: {len(res.rows) - res.failed} done, {res.failed} failed "
+              f"({res.ran} run now, {res.skipped} already complete) in {res.wall_s:.1f} s; "
+              f"wrote {res.out}/summary.csv, {res.out}/summary.h5")
+        for r in res.rows:
+            if r["status"] != "done":
+                print(f"  {r['event']} failed: {r['error']}")
+    return 1 if res.failed else 0
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as KeyboardInterrupt so that the ensemble stops as on Ctrl-C."""
+
+    signum = signal.SIGTERM
+
+
+def _sigterm_as_interrupt(signum: int, frame: object) -> None:
+    raise _Terminated()
+
+
 def _cmd_config(args: argparse.Namespace) -> int:
     text = config.default_toml(args.problem)
     if args.output:
@@ -108,6 +151,16 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from .plotting import plot_diagnostics, plot_snapshot  # (start-up time: see the imports above)
 
     target = Path(args.target)
+    if target.is_dir() and (target / "summary.csv").exists():  # an ensemble folder
+        from .plotting import plot_ensemble  # (start-up time: see the imports above)
+
+        png, column = plot_ensemble(ensemble.read_summary(target), args.output or target / "ensemble.png",
+                                    args.observable, args.x, title=target.name)
+        if not args.quiet:
+            print(f"wrote {png} ({column})")
+        return 0
+    if args.observable or args.x:
+        raise ConfigError(f"--observable and --x plot an ensemble folder; {target} holds no summary.csv")
     if args.diagnostics:
         png = plot_diagnostics(target, args.output)
     else:
@@ -188,14 +241,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--restart", metavar="SNAPSHOT", help="continue the run stored in this snapshot")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display, print nothing on success")
     p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("ensemble", help="run many events or a parameter sweep on Dask (docs/ensembles.md)")
+    p.add_argument("config", metavar="CONFIG.toml", help="ensemble file: a run configuration and an "
+                   "[ensemble] table")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (default "
+                   "$DASK_SCHEDULER_ADDRESS, else a LocalCluster)")
+    p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core)")
+    p.add_argument("--out", help="ensemble folder (default ensemble.out, or runs/CONFIG_STEM)")
+    p.add_argument("--resume", action="store_true", help="continue in a folder of an ensemble "
+                   "of another configuration (events whose configuration changed run again)")
+    p.add_argument("--retry-failed", action="store_true", help="run the events recorded as failed again")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress display, print nothing on success")
+    p.set_defaults(func=_cmd_ensemble)
     p = sub.add_parser("config", help="print the commented default configuration file of a problem")
     p.add_argument("problem", nargs="?", help="problem name (default: the default problem)")
     p.add_argument("-o", "--output", help="write to this file instead of standard output")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_config)
-    p = sub.add_parser("plot", help="plot a snapshot (profiles, maps, slices) or a run's diagnostics")
-    p.add_argument("target", metavar="SNAPSHOT|RUN_DIR",
-                   help="a snapshot, or a run folder (its last snapshot)")
+    p = sub.add_parser("plot", help="plot a snapshot (profiles, maps, slices), a run's diagnostics, "
+                       "or an ensemble's observable")
+    p.add_argument("target", metavar="SNAPSHOT|RUN_DIR|ENSEMBLE_DIR",
+                   help="a snapshot, a run folder (its last snapshot), or an ensemble folder")
+    p.add_argument("--observable", help="ensemble: the summary column to draw (default: the "
+                   "problem's first observable)")
+    p.add_argument("--x", help="ensemble: draw the observable against this column (a swept "
+                   "parameter, seed, ...) instead of its histogram")
     p.add_argument("--field", action="append", help="field to draw (repeatable): density, pressure, "
                    "velocity, speed, velocity_x/y/z, internal_energy, entropy, smoothing_length, ...")
     p.add_argument("--diagnostics", action="store_true", help="draw the conservation history of RUN_DIR")

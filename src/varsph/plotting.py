@@ -276,6 +276,48 @@ def plot_diagnostics(run_dir: str | Path, path: str | Path | None = None) -> Pat
     return out
 
 
+def plot_ensemble(rows: Sequence[dict[str, Any]], path: str | Path, observable: str | None = None,
+                  x: str | None = None, title: str = "ensemble") -> tuple[Path, str]:
+    """A histogram of ``observable`` over the events ``rows`` that are done (the summary rows of
+    :func:`varsph.ensemble.read_summary`), or its scatter against the column ``x`` (a swept
+    parameter, the seed, ...). ``observable`` defaults to the first column after the run
+    columns (the problem's first observable), else ``wall_s``. Returns the image and the column."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    done = [r for r in rows if r.get("status") == "done"]
+    if not done:
+        raise ConfigError("the ensemble has no completed event to plot")
+    numeric = [k for k in done[0] if all(isinstance(r.get(k), float) and np.isfinite(r[k]) for r in done)]
+    if observable is None:
+        after = list(done[0])
+        start = after.index("energy_drift") + 1 if "energy_drift" in after else 0
+        candidates = [k for k in after[start:] if k in numeric]
+        observable = candidates[0] if candidates else "wall_s"
+    for name in (observable, x):
+        if name is not None and name not in numeric:
+            raise unknown_name("numeric summary column", name, numeric)
+    y = np.array([r[observable] for r in done])
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    if x is None:
+        ax.hist(y, bins=max(5, min(50, int(np.sqrt(len(y))) + 1)))
+        ax.set_xlabel(observable)
+        ax.set_ylabel("events")
+    else:
+        ax.plot([r[x] for r in done], y, "o", ms=4)
+        ax.set_xlabel(x)
+        ax.set_ylabel(observable)
+    failed = len(rows) - len(done)
+    ax.set_title(f"{title}: {len(done)} events" + (f" ({failed} not done)" if failed else ""))
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out, observable
+
+
 def _named_eos(name: str, window: tuple[float, float]):
     if name == "conformal":
         return ConformalGas()
