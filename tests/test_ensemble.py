@@ -272,3 +272,26 @@ def test_plot_of_an_ensemble_folder(client, tmp_path):
     assert cli.main(["plot", str(tmp_path / "ens"), "--x", "n_left", "--observable", "L1_rho", "-q"]) == 0
     assert (tmp_path / "ens" / "ensemble.png").stat().st_size > 1000
     assert cli.main(["plot", str(tmp_path / "ens"), "--observable", "nonsense", "-q"]) == 2
+
+
+def test_a_folder_of_trento_files_is_one_event_per_file(client, tmp_path):
+    from test_ics import _synthetic_event, _write_text
+
+    ics = tmp_path / "events"
+    ics.mkdir()
+    for i, scale in enumerate((1.0, 1.5)):
+        grid, info = _synthetic_event(step=0.5, n=24)
+        _write_text(ics / f"{i}.dat", scale * grid, {**info, "mult": scale * info["mult"]})
+    (ics / "notes.txt").write_text("not an event")
+    doc = {"ensemble": {"ics": "events", "ics_pattern": "*.dat"},
+           "problem": {"name": "heavy_ion", "dx": 0.5}, "run": {"t_end": 0.8}, "output": {"snapshots": 0}}
+    s = ensemble.from_dict(doc, base_dir=tmp_path)
+    assert [p.name for p in s.ics] == ["0.dat", "1.dat"]
+    res = ensemble.run(s, client, out=tmp_path / "ens")
+    assert [Path(r["trento_file"]).name for r in res.rows] == ["0.dat", "1.dat"]
+    assert all(r["status"] == "done" for r in res.rows), res.rows
+    assert res.rows[1]["dS_deta"] == pytest.approx(1.5 * res.rows[0]["dS_deta"], rel=1e-12)
+    with pytest.raises(ConfigError, match="no file in"):
+        ensemble.from_dict({**doc, "ensemble": {"ics": "events", "ics_pattern": "*.hdf"}}, base_dir=tmp_path)
+    with pytest.raises(ConfigError, match="no such folder"):
+        ensemble.from_dict({**doc, "ensemble": {"ics": "nowhere"}}, base_dir=tmp_path)

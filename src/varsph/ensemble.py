@@ -535,8 +535,10 @@ class _Display:
         if self._bar is not None:
             self._bar.set_postfix_str(f"done={self.done} failed={self.failed} running={running}",
                                       refresh=False)
-            self._bar.n = self.done + self.failed
-            self._bar.refresh()
+            if row is not None:
+                self._bar.update(1)  # (tqdm's rate and ETA follow the completions)
+            else:
+                self._bar.refresh()
         elif self.mode == "lines" and row is not None:
             what = f"done in {row.get('wall_s', 0.0):.1f} s" if row["status"] == "done" else \
                 f"failed: {row['error']}"
