@@ -162,22 +162,43 @@ def _same_run(a: Path, b: Path) -> None:
     assert (a / "diagnostics.csv").read_text() == (b / "diagnostics.csv").read_text()
 
 
-def test_ensemble_equals_serial_runs_bit_for_bit_and_resumes(client, tmp_path):
+SERIAL = """
+import sys
+from varsph import cli
+for i, (n_left, gamma) in enumerate(zip(sys.argv[2::2], sys.argv[3::2])):
+    assert cli.main(["run", "shock_tube", "--set", f"n_left={n_left}", "--set", f"gamma={gamma}",
+                     "--set", "snapshots=1", "--out", f"{sys.argv[1]}/serial{i}", "-q"]) == 0
+"""
+"""`varsph run` of each (n_left, gamma) given on the command line, one process for all."""
+
+
+def test_ensemble_equals_serial_runs_bit_for_bit_and_resumes(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    # Bit-identity holds where the same compiled code runs. A process that compiles the kernels
+    # runs them as compiled; a process that loads them from numba's cache runs the cached code,
+    # and the two can differ in the last bits (measured: 2.9e-15 in the positions of this tube
+    # between a cold and a warm start). So a first run in a process of its own fills the cache,
+    # and then the workers (new processes) and the serial runs (one process) all load from it.
+    run = [sys.executable, "-m", "varsph", "run", "shock_tube", "--set", "n_left=200",
+           "--set", "snapshots=1", "-q", "--out"]
+    subprocess.run(run + [str(tmp_path / "warm")], check=True, timeout=600)
     s = spec({"n_left": [200, 240, 280], "gamma": [1.4, 5.0 / 3.0]})
-    res = ensemble.run(s, client, out=tmp_path / "ens")
-    assert (res.ran, res.skipped, res.failed) == (6, 0, 0)
-    assert [r["event"] for r in res.rows] == [f"event_{i:04d}" for i in range(6)]
-    assert all(r["status"] == "done" and r["steps"] > 100 and r["momentum_drift"] < 1e-12 for r in res.rows)
-    for i, r in enumerate(res.rows):  # what `varsph run` writes for the same configuration
-        serial = tmp_path / f"serial{i}"
-        assert cli.main(["run", "shock_tube", "--set", f"n_left={r['n_left']}",
-                         "--set", f"gamma={r['gamma']!r}", "--set", "snapshots=1",
-                         "--out", str(serial), "-q"]) == 0
-        _same_run(tmp_path / "ens" / r["event"], serial)
-    assert len(ensemble.read_summary(tmp_path / "ens")) == 6
-    again = ensemble.run(s, client, out=tmp_path / "ens")  # the same command: nothing to run
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0", silence_logs=40) as cluster, \
+            distributed.Client(cluster) as c:
+        res = ensemble.run(s, c, out=tmp_path / "ens")
+        assert (res.ran, res.skipped, res.failed) == (6, 0, 0)
+        again = ensemble.run(s, c, out=tmp_path / "ens")  # the same command: nothing to run
     assert (again.ran, again.skipped) == (0, 6)
     assert [r["digest"] for r in again.rows] == [r["digest"] for r in res.rows]
+    assert [r["event"] for r in res.rows] == [f"event_{i:04d}" for i in range(6)]
+    assert all(r["status"] == "done" and r["steps"] > 100 and r["momentum_drift"] < 1e-12 for r in res.rows)
+    assert len({r["worker"] for r in res.rows}) == 2  # (both workers ran events)
+    args = [str(x) for r in res.rows for x in (r["n_left"], repr(r["gamma"]))]
+    subprocess.run([sys.executable, "-c", SERIAL, str(tmp_path)] + args, check=True, timeout=600)
+    for i, r in enumerate(res.rows):  # what `varsph run` writes for the same configuration
+        _same_run(tmp_path / "ens" / r["event"], tmp_path / f"serial{i}")
+    assert len(ensemble.read_summary(tmp_path / "ens")) == 6
 
 
 def test_invalid_sweep_value_fails_that_event_only(client, tmp_path):
