@@ -37,6 +37,7 @@ import shutil
 import socket
 import sys
 import time
+import traceback
 import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -366,6 +367,7 @@ def run_event(name: str, cfg_doc: dict[str, dict[str, Any]], digest: str, root: 
     row: dict[str, Any] = {"event": name, "status": "failed", "error": "", **(values or {}),
                            "attempts": len(stale) + 1, "worker": worker, "digest": digest}
     t0 = time.perf_counter()
+    trace = ""
     try:
         # (the thread count is per calling thread; at most numba's pool size)
         set_threads(min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))
@@ -381,11 +383,14 @@ def run_event(name: str, cfg_doc: dict[str, dict[str, Any]], digest: str, root: 
     except Exception as e:  # noqa: BLE001 - a failed event is recorded, never stops the others
         row["error"] = f"{type(e).__name__}: {e}"
         if not isinstance(e, VarsphError):
-            row["error"] += " (unexpected error: see run.log and event.json)"
+            row["error"] += " (unexpected error: its traceback is in event.json)"
+            trace = traceback.format_exc()
     row["wall_s"] = time.perf_counter() - t0
     (partial / "worker.json").unlink(missing_ok=True)
-    _write_json(partial / _EVENT_FILE, {"status": row["status"], "digest": digest, "row": row,
-                                        "version": __version__, "retry": False})
+    doc = {"status": row["status"], "digest": digest, "row": row, "version": __version__, "retry": False}
+    if trace:
+        doc["traceback"] = trace
+    _write_json(partial / _EVENT_FILE, doc)
     _publish(partial, final)
     return row
 
