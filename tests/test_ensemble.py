@@ -108,6 +108,8 @@ def test_unreachable_scheduler_is_a_clear_error_within_the_timeout(tmp_path):
         ensemble.run(spec({"n_left": [200]}), out=tmp_path / "e", scheduler="tcp://127.0.0.1:9",
                      connect_timeout=2.0)
     assert time.perf_counter() - t0 < 60  # (2 s asked; generous for a loaded machine)
+    with pytest.raises(ConfigError, match="--workers sets the size of a LocalCluster"):
+        ensemble.run(spec({"n_left": [200]}), out=tmp_path / "e", scheduler="tcp://127.0.0.1:9", workers=2)
 
 
 def test_sod_observables_measure_the_plateau():

@@ -644,6 +644,9 @@ def _run_on_dask(root: Path, todo: list[Event], spec: EnsembleSpec, rows: dict[s
     own = []
     if client is None:
         address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
+        if address and workers:
+            raise ConfigError(f"--workers sets the size of a LocalCluster; the scheduler at {address!r} "
+                              "has the workers its cluster started")
         if address:
             client = _connect(address, timeout)
         else:
