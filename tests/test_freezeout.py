@@ -202,3 +202,29 @@ def test_m11_dx_0_1(reference):
         assert c["tau_mean"] == pytest.approx(-1.1e-3, abs=2e-4), c
         assert c["tau_max"] == pytest.approx(9.0e-3, abs=5e-4), c
         assert cl["tau_mean"] == pytest.approx(2.4e-2, abs=1e-3), cl
+
+
+def test_varsph_run_writes_the_surface(tmp_path):
+    """`varsph run gubser` records the surface at the problem's T_sw (default 0.150 GeV) into
+    surface.h5: the same surface as the recorder's at the run's own steps (h = dx/4 by
+    hand here as well), complete at t_end = 2 fm; T_sw = 0 writes none; a restart (from a
+    state after tau0) records none and warns; a negative T_sw is refused."""
+    from varsph import cli
+
+    out = tmp_path / "g"
+    assert cli.main(["run", "gubser", "--set", "dx=0.2", "--set", "integrator.dt=0.05",
+                     "--set", "snapshots=1", "--out", str(out), "-q"]) == 0
+    surf = Surface.read(out / "surface.h5")
+    assert surf.complete and surf.T_sw_GeV == 0.150 and surf.n == 716
+    c = compare_with_gubser(surf)
+    # (the problem's default weights, number: +4.15e-3 fm, as benchmarks/freezeout_gubser.py
+    # measures with the recorder alone)
+    assert c["entropy"] <= 1e-12 and c["tau_mean"] == pytest.approx(4.15e-3, abs=5e-4), c
+    assert cli.main(["run", "gubser", "--set", "dx=0.2", "--set", "T_sw=0", "--set", "snapshots=1",
+                     "--out", str(tmp_path / "none"), "-q"]) == 0
+    assert not (tmp_path / "none" / "surface.h5").exists()
+    with pytest.warns(UserWarning, match="a restarted run records no freeze-out surface"):
+        assert cli.main(["run", "--restart", str(out / "snapshot_0001.h5"), "--set", "t_end=2.2",
+                         "-q"]) == 0
+    assert Surface.read(out / "surface.h5").n == 716  # (the first run's, untouched)
+    assert cli.main(["run", "gubser", "--set", "T_sw=-0.1", "--out", str(tmp_path / "bad"), "-q"]) == 2

@@ -12,6 +12,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -80,9 +81,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print("initial conditions: " + ", ".join(
                 f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in sim.notes.items()))
     t0 = time.perf_counter()
-    runner.execute(sim, cfg, out, times=times,
-                   progress="off" if args.quiet else cfg.settings["run"]["progress"],
-                   handle_signals=True)
+    surface = runner.execute(sim, cfg, out, times=times,
+                             progress="off" if args.quiet else cfg.settings["run"]["progress"],
+                             handle_signals=True)
     png = plot_state(sim, out / "final.png")
     log = sim.log
     if not args.quiet:
@@ -93,6 +94,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"{sim.state.step} steps to t={sim.state.time:.4g} in {time.perf_counter() - t0:.1f} s; "
               f"max {drifts}")
         print(f"wrote {out}/snapshot_*.h5, {out}/diagnostics.csv, {out}/run.log, {png}")
+        if surface is not None:
+            print(f"freeze-out surface at T_sw = {surface.T_sw_GeV:g} GeV: {surface.n} elements"
+                  + ("" if surface.complete else " (incomplete)") + f", {out}/surface.h5")
     return 0
 
 
@@ -314,6 +318,11 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _format_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                    line: str | None = None) -> str:
+    return f"varsph: warning: {message}\n"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``varsph`` command; returns the exit status."""
     ap = build_parser()
@@ -322,6 +331,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.print_help()
         return 0
     manage_process_heap()  # (process-wide allocator settings: this process is varsph's own)
+    warnings.formatwarning = _format_warning  # (likewise: one line per warning, no source line)
     try:
         return int(args.func(args))
     except RunInterrupted as e:  # (SIGTERM, SIGINT: stopped after a step, with a restart point)

@@ -8,11 +8,13 @@ configuration (bit for bit with the same number of compiled-loop threads).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 from . import problems
 from .config import RunConfig, parse_duration
+from .freezeout import SURFACE_NAME, Surface, SwitchingSurface
 from .simulation import Simulation
 
 
@@ -26,7 +28,7 @@ def build(cfg: RunConfig) -> Simulation:
 
 def execute(sim: Simulation, cfg: RunConfig, out: Path, *, times: Sequence[float] | None,
             progress: str = "off", recorded_dir: str | Path | None = None,
-            handle_signals: bool = False) -> Simulation:
+            handle_signals: bool = False) -> Surface | None:
     """Run ``sim`` to ``cfg``'s ``t_end``, writing snapshots, ``diagnostics.csv`` and ``run.log``
     to ``out``.
 
@@ -37,15 +39,42 @@ def execute(sim: Simulation, cfg: RunConfig, out: Path, *, times: Sequence[float
     ``run.checkpoint_every`` sets the wall-clock time between restart points ``checkpoint.h5``;
     ``handle_signals`` stops the run on SIGTERM or SIGINT after the current step, with a
     restart point, raising :class:`~varsph.errors.RunInterrupted` (``varsph run``; see
-    :meth:`Simulation.run`).
+    :meth:`Simulation.run`). A problem with ``T_sw > 0`` (``gubser``, ``heavy_ion``) records the
+    freeze-out surface (:func:`switching_surface`) and writes it to ``out/surface.h5``; the
+    :class:`~varsph.freezeout.Surface` is returned (``None`` without one).
     """
     sim.run_config = cfg.to_dict()
     sim.run_config["output"]["dir"] = str(out if recorded_dir is None else recorded_dir)
     mon = cfg.settings["monitor"]
     run = cfg.settings["run"]
     every = parse_duration("run.checkpoint_every", run.get("checkpoint_every", 0))
+    recorder = switching_surface(sim, cfg)
     sim.run(cfg.params["t_end"], output=out, snapshots=cfg.params["snapshots"], times=times,
             diagnostics_every=run["diagnostics_every"], max_steps=run["max_steps"] or None,
             monitor=mon, progress=progress, log_every=run["log_every"],
-            checkpoint_every=every, handle_signals=handle_signals)
-    return sim
+            checkpoint_every=every, handle_signals=handle_signals, callback=recorder)
+    surface = None
+    if recorder is not None:
+        surface = recorder.surface()
+        surface.write(out / SURFACE_NAME)
+        if not surface.complete:
+            warnings.warn(f"{recorder.remaining} particles are still above T_sw = "
+                          f"{recorder.T_sw_GeV:g} GeV at t_end = {sim.state.time:g} fm: "
+                          f"{out / SURFACE_NAME} holds the part of the surface recorded so far "
+                          "(raise t_end to complete it)", stacklevel=2)
+    return surface
+
+
+def switching_surface(sim: Simulation, cfg: RunConfig) -> SwitchingSurface | None:
+    """The freeze-out recorder of a run whose problem has ``T_sw > 0`` [GeV] (``gubser``,
+    ``heavy_ion``), attached at the run's start; ``None`` without one. A restarted run
+    (``step > 0``) records none, with a warning: the surface needs every step from ``tau0``."""
+    T_sw = float(cfg.params.get("T_sw") or 0.0)
+    if T_sw <= 0.0:
+        return None
+    if sim.state.step > 0:
+        warnings.warn(f"T_sw = {T_sw:g} GeV: a restarted run records no freeze-out surface (it is "
+                      "recorded from the first step); run from the start to get surface.h5",
+                      stacklevel=3)
+        return None
+    return SwitchingSurface(T_sw).attach(sim)

@@ -10,6 +10,7 @@ rounding, apart from the constant lattice-sum offset of ``sigma*`` (``SPEC_MILNE
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -35,6 +36,13 @@ MILNE_COMMON: dict[str, tuple[Any, str]] = {
                             "errors 0.3x those of base) or base (x = z = nu, SPEC_MILNE §2)"),
 }
 """Parameters shared by the Milne problems."""
+
+T_SW: dict[str, tuple[Any, str]] = {
+    "T_sw": (0.150, "switching temperature [GeV]: record the freeze-out surface T = T_sw and "
+                    "write it as surface.h5 (SPEC_MILNE §8.3; 0: none)"),
+}
+"""The switching-temperature parameter of the problems with a freeze-out (``gubser``,
+``heavy_ion``); :mod:`varsph.runner` records the surface when it is > 0."""
 
 PARAMETERS: dict[str, tuple[Any, str]] = {
     "T0": (0.4, "initial temperature [GeV]"),
@@ -64,6 +72,8 @@ def milne_simulation(p: dict[str, Any], domain, pos: np.ndarray, v: np.ndarray, 
     """A Milne simulation at ``tau0`` from transverse positions and velocities ``(N, 2)`` and the
     entropies per unit rapidity ``nu`` ``(N,)``: ``S = gamma T v`` with ``T`` of the SPH
     density (SPEC_MILNE §8.2)."""
+    if "T_sw" in p and not (math.isfinite(p["T_sw"]) and p["T_sw"] >= 0.0):
+        raise ConfigError(f"T_sw must be finite and >= 0 [GeV] (0: no freeze-out surface), got {p['T_sw']!r}")
     form = milne_formulation(p)
     H0 = estimate_smoothing_length(domain, pos, form.eta)
     S, _, H = form.initial_conditions(domain, pos, v, nu, None, H0, t=tau0)

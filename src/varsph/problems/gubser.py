@@ -20,7 +20,7 @@ from ..exact import gubser_ideal
 from ..physics.eos import ConformalGas
 from ..simulation import Simulation
 from ._base import Problem, check_common
-from .bjorken import MILNE_COMMON, milne_simulation
+from .bjorken import MILNE_COMMON, T_SW, milne_simulation
 
 PARAMETERS: dict[str, tuple[Any, str]] = {
     "q": (1.0, "Gubser's inverse length q [1/fm]"),
@@ -33,6 +33,7 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
                           "8.2) or rings (concentric rings of spacing dx, about dx apart along "
                           "each ring: the radial flow keeps them rings)"),
     **MILNE_COMMON,
+    **T_SW,
 }
 
 

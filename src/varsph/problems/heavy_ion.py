@@ -24,7 +24,7 @@ from ..ics.grid import EntropyGrid, eccentricities
 from ..ics.trento import read_trento
 from ..simulation import Simulation
 from ._base import Problem, check_common
-from .bjorken import MILNE_COMMON, milne_eos, milne_simulation
+from .bjorken import MILNE_COMMON, T_SW, milne_eos, milne_simulation
 
 PARAMETERS: dict[str, tuple[Any, str]] = {
     "nucleus": ("Pb", "colliding nuclei: Pb (Pb-208) or Au (Au-197)"),
@@ -39,6 +39,7 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "tau0": (0.6, "initial proper time [fm]"),
     "t_end": (6.0, "final proper time tau [fm]"),
     **MILNE_COMMON,
+    **T_SW,
     "eos": ("hotqcd", "equation of state: hotqcd (HotQCD 2014 joined to the PDG hadron gas, "
                       "tabulated) or conformal (eps = 3P = f T^4)"),
     "norm": (None, "entropy normalisation: Glauber entropy per unit rapidity per nucleon "
