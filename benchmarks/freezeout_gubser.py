@@ -15,22 +15,8 @@ number = the problems' default).
 import sys
 import time
 
-import numpy as np
-
-from varsph.exact import gubser_freezeout
 from varsph.freezeout import SwitchingSurface, compare_with_gubser, freeze_out
-from varsph.physics.eos import HBARC
 from varsph.problems import get
-
-
-def normal_error(surface) -> float:
-    """Median |dSigma_r/dSigma_tau - analytic| over the crossing elements inside r0."""
-    c = surface.select(surface.crossing)
-    r = np.hypot(c.x, c.y)
-    c, r = c.select(r <= 1.85088), r[r <= 1.85088]
-    sph = (c.dSigma[:, 1] * c.x + c.dSigma[:, 2] * c.y) / r / c.dSigma[:, 0]
-    _, n = gubser_freezeout(r, surface.T_sw_GeV / HBARC)
-    return float(np.median(np.abs(sph - n[:, 1] / n[:, 0])))
 
 
 def main(dxs: list[float], references: list[str]) -> None:
@@ -51,7 +37,7 @@ def main(dxs: list[float], references: list[str]) -> None:
                   f"{cl['tau_mean']:+.2e} / {cl['tau_max']:.2e} | "
                   f"{c['ratio_min']:+.2e} ... {c['ratio_max']:+.2e} | "
                   f"{cl['ratio_min']:+.2e} ... {cl['ratio_max']:+.2e} | "
-                  f"{max(c['entropy'], cl['entropy']):.1e} | {normal_error(interp):.2e} | "
+                  f"{max(c['entropy'], cl['entropy']):.1e} | {c['normal_median']:.2e} | "
                   f"{wall:.1f} |", flush=True)
 
 

@@ -480,14 +480,18 @@ def compare_with_gubser(surface: Surface, q: float = 1.0, T_hat0: float = 1.2,
     * ``ratio``: the ``hadron`` spectrum ``dN/(dy p_T dp_T)`` of all crossing elements (the
       whole isotherm, without the ``tau0`` face) over the analytic isotherm's at ``pT`` [GeV]
       (default 0.25-3 GeV, 12 points), and its ``ratio_min``, ``ratio_max`` minus 1;
-    * ``entropy``: :meth:`Surface.entropy_check` of the whole surface.
+    * ``entropy``: :meth:`Surface.entropy_check` of the whole surface;
+    * ``normal_median``: the median ``|dSigma_r / dSigma_tau - (dSigma_r / dSigma_tau)_exact|``
+      of the compared elements (the normal's direction; ``dSigma_r`` the radial component).
     """
     T_sw = surface.T_sw_GeV / HBARC
     r0 = gubser_freezeout_edge(T_sw, q, T_hat0, tau0)
     rr = np.hypot(surface.x, surface.y)
     inside = surface.crossing & (rr <= r0)
-    tau_f, _ = gubser_freezeout(rr[inside], T_sw, q, T_hat0, tau0)
+    tau_f, normal = gubser_freezeout(rr[inside], T_sw, q, T_hat0, tau0)
     d = surface.tau[inside] - tau_f
+    dS = surface.dSigma[inside]
+    radial = (dS[:, 1] * surface.x[inside] + dS[:, 2] * surface.y[inside]) / rr[inside] / dS[:, 0]
     p = np.linspace(0.25, 3.0, 12) if pT is None else np.asarray(pT, dtype=np.float64)
     exact = gubser_freezeout_surface(T_sw, q, T_hat0, tau0)
     ref = boltzmann_spectrum(p, exact["dSigma"], exact["v"], surface.T_sw_GeV, hadron)
@@ -498,4 +502,5 @@ def compare_with_gubser(surface: Surface, q: float = 1.0, T_hat0: float = 1.2,
             "n_outside": int(np.count_nonzero(surface.crossing & (rr > r0))),
             "pT": p, "ratio": ratio, "ratio_min": float(ratio.min() - 1.0),
             "ratio_max": float(ratio.max() - 1.0), "entropy": surface.entropy_check(),
+            "normal_median": float(np.median(np.abs(radial - normal[:, 1] / normal[:, 0]))),
             "r0": r0}

@@ -19,8 +19,16 @@ import numpy as np
 from . import problems
 from ._version import __version__
 from .errors import VarsphError, unknown_name
-from .exact import bjorken_temperature, gresho_velocity, gubser_ideal, sedov_shock_radius, sedov_solution
+from .exact import (
+    bjorken_temperature,
+    gresho_velocity,
+    gubser_freezeout,
+    gubser_ideal,
+    sedov_shock_radius,
+    sedov_solution,
+)
 from .formulations.milne import HBARC
+from .freezeout import SwitchingSurface, compare_with_gubser, freeze_out
 from .problems.acoustic_wave import measure_sound_speed
 from .problems.bjorken import cooling_ratio, temperatures_by_id
 from .problems.gresho import azimuthal_velocity, l1_vphi
@@ -498,6 +506,61 @@ def validate_gubser(mode: str, out: Path) -> Section:
     return sec
 
 
+def validate_freezeout(mode: str, out: Path) -> Section:
+    sec = Section("freezeout (SPEC_MILNE M11: the switching surface T_sw = 0.150 GeV of ideal Gubser "
+                  "flow, q = 1/fm, T_hat0 = 1.2, h = dx/4, against the analytic isotherm)")
+    spacings = [0.2, 0.1, 0.05] if mode == "quick" else [0.2, 0.1, 0.05, 0.025]
+    rows, curves, dots = [], {}, None
+    for dx in spacings:
+        t0 = time.perf_counter()
+        sim = problems.get("gubser").build(dx=dx)
+        sim.dt = dx / 4.0
+        interp, late = freeze_out(sim, SwitchingSurface(0.150), SwitchingSurface(0.150, late=True))
+        c, cl = compare_with_gubser(interp), compare_with_gubser(late)
+        rows.append({"dx": dx, "N": sim.state.n, "elements": int(interp.crossing.sum()),
+                     "tau*-tau_f mean [fm]": c["tau_mean"], "max": c["tau_max"],
+                     "late: mean": cl["tau_mean"], "late: max": cl["tau_max"],
+                     "pi+ ratio-1 min": c["ratio_min"], "max ": c["ratio_max"],
+                     "late: min": cl["ratio_min"], "late: max ": cl["ratio_max"],
+                     "normal": c["normal_median"], "identity": max(c["entropy"], cl["entropy"]),
+                     "wall s": time.perf_counter() - t0})
+        curves[dx] = (c["pT"], c["ratio"], cl["ratio"])
+        if dx == 0.1:
+            cross = interp.select(interp.crossing)
+            dots = (np.hypot(cross.x, cross.y), cross.tau, c["r0"])
+    sec.tables.append(("Crossing times, pi+ spectrum dN/(dy pT dpT) over pT = 0.25-3 GeV against "
+                       "the analytic isotherm's, the normal's direction (median |dSigma_r/dSigma_tau "
+                       "- exact|) and the entropy identity |sum s u.dSigma - sum nu| / sum nu, "
+                       "interpolated and one step late (M11 at dx = 0.1: |mean| <= 5e-3 fm, "
+                       "|ratio - 1| <= 5e-3, identity <= 1e-12)", rows))
+    sec.notes.append("The one-step-late surface (what codes that write the state after the crossing "
+                     "give) is about one time step h late on average and tilts the spectrum: too "
+                     "high at large p_T.")
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    if dots is not None:
+        r, tau, r0 = dots
+        rs = np.linspace(0.0, r0, 200)
+        axes[0].plot(r, tau, ".", ms=2, label="SPH elements, dx = 0.1")
+        axes[0].plot(rs, gubser_freezeout(rs, 0.150 / HBARC)[0], "k-", lw=0.8, label="analytic")
+        axes[0].set_xlabel("r* [fm]")
+        axes[0].set_ylabel("tau* [fm]")
+        axes[0].legend(fontsize=8)
+    for dx, (pT, ratio, ratio_late) in sorted(curves.items()):
+        line = axes[1].plot(pT, ratio - 1.0, "-", label=f"dx={dx}")[0]
+        axes[1].plot(pT, ratio_late - 1.0, "--", color=line.get_color(), label=f"dx={dx}, late")
+    axes[1].axhline(0.0, color="k", lw=0.5)
+    axes[1].set_xlabel("p_T [GeV]")
+    axes[1].set_ylabel("pi+ spectrum / analytic - 1")
+    axes[1].legend(fontsize=7)
+    fig.suptitle("Freeze-out of ideal Gubser flow at T_sw = 0.150 GeV")
+    fig.tight_layout()
+    sec.figures.append(out / "freezeout.png")
+    fig.savefig(sec.figures[-1], dpi=110)
+    plt.close(fig)
+    return sec
+
+
 VALIDATORS: dict[str, Callable[[str, Path], Section]] = {
     "shock_tube": validate_shock_tube,
     "sedov": validate_sedov,
@@ -510,6 +573,7 @@ VALIDATORS: dict[str, Callable[[str, Path], Section]] = {
     "sr_acoustic_wave": validate_sr_acoustic_wave,
     "bjorken": validate_bjorken,
     "gubser": validate_gubser,
+    "freezeout": validate_freezeout,
 }
 
 
