@@ -9,7 +9,7 @@ import pytest
 
 from varsph.errors import ConfigError
 from varsph.physics.eos import HBARC
-from varsph.physics.qcd_eos import JoinedQCD, TabulatedEOS, hadron_gas, hotqcd, qcd_eos
+from varsph.physics.qcd_eos import JOIN_WINDOW, JoinedQCD, TabulatedEOS, hadron_gas, hotqcd, qcd_eos
 from varsph.physics.recovery import recover_entropy
 from varsph.problems import get
 
@@ -158,3 +158,21 @@ def test_bjorken_with_the_lattice_eos():
     conformal = get("bjorken").build(n=10)
     conformal.run(5.0, snapshots=0)
     assert r.w.mean() > conformal.rates().w.mean()
+
+
+def test_join_window_as_a_problem_parameter():
+    """The Milne problems take the join window as eos_T_A, eos_T_B [GeV]: the default is the
+    EOS's own (the same cached table), another window builds its own table, whose EOS differs
+    inside the windows and only slightly above them, and a bad window names the parameters."""
+    default = get("bjorken").build(eos="hotqcd", n=8).formulation.eos
+    assert default.info["window"] == list(JOIN_WINDOW)
+    wide = get("bjorken").build(eos="hotqcd", n=8, eos_T_A=0.155, eos_T_B=0.22).formulation.eos
+    assert wide.info["window"] == [0.155, 0.22]
+    s = np.array([default.entropy_density(np.array([T / HBARC]))[0] for T in (0.18, 0.35)])
+    T_default, T_wide = default.temperature(s), wide.temperature(s)
+    assert abs(T_wide[0] / T_default[0] - 1.0) > 1e-4  # (inside the windows: another join)
+    # (above both windows the pressure is the trace anomaly's integral from the hadron gas, so
+    # the windows shift it slightly: measured 1.33e-3 in T(s) at 0.35 GeV)
+    assert abs(T_wide[1] / T_default[1] - 1.0) < 5e-3
+    with pytest.raises(ConfigError, match="eos_T_A = 0.25, eos_T_B = 0.2: join window"):
+        get("bjorken").build(eos="hotqcd", eos_T_A=0.25, eos_T_B=0.2)

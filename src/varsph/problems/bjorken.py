@@ -19,7 +19,7 @@ from ..engine.geometry import milne
 from ..errors import ConfigError
 from ..formulations.milne import HBARC, MilneFormulation
 from ..physics.eos import ConformalGas
-from ..physics.qcd_eos import TabulatedEOS, qcd_eos
+from ..physics.qcd_eos import JOIN_WINDOW, TabulatedEOS, qcd_eos
 from ..simulation import Simulation, estimate_smoothing_length
 from ..state import State
 from ._base import Problem, check_common
@@ -31,6 +31,9 @@ EOS_NAMES = ("conformal", "hotqcd")
 MILNE_COMMON: dict[str, tuple[Any, str]] = {
     "eos": ("conformal", "equation of state: conformal (eps = 3P = f T^4, f = 13.8997) or "
                          "hotqcd (HotQCD 2014 joined to the PDG hadron gas, tabulated)"),
+    "eos_T_A": (JOIN_WINDOW[0], "hotqcd: lower end of the join window [GeV] of the hadron gas "
+                                "and the lattice EOS (SPEC_MILNE §5.3; `varsph eos --window`)"),
+    "eos_T_B": (JOIN_WINDOW[1], "hotqcd: upper end of the join window [GeV]"),
     "reference": ("number", "volume weight: number (x = z = 1: sigma* = nu sum W, the "
                             "particle number density smoothed; Gubser core errors 0.77x, ring "
                             "errors 0.3x those of base) or base (x = z = nu, SPEC_MILNE §2)"),
@@ -58,7 +61,13 @@ def milne_eos(p: dict[str, Any]) -> ConformalGas | TabulatedEOS:
     """The EOS named by ``p["eos"]`` (:data:`EOS_NAMES`)."""
     if p["eos"] not in EOS_NAMES:
         raise ConfigError(f"eos must be one of {list(EOS_NAMES)}, got {p['eos']!r}")
-    return ConformalGas() if p["eos"] == "conformal" else qcd_eos(p["eos"])
+    if p["eos"] == "conformal":
+        return ConformalGas()
+    window = (p.get("eos_T_A", JOIN_WINDOW[0]), p.get("eos_T_B", JOIN_WINDOW[1]))
+    try:
+        return qcd_eos(p["eos"], window=window)
+    except ConfigError as e:
+        raise ConfigError(f"eos_T_A = {window[0]!r}, eos_T_B = {window[1]!r}: {e}") from None
 
 
 def milne_formulation(p: dict[str, Any]) -> MilneFormulation:
