@@ -220,11 +220,70 @@ def test_varsph_run_writes_the_surface(tmp_path):
     # (the problem's default weights, number: +4.15e-3 fm, as benchmarks/freezeout_gubser.py
     # measures with the recorder alone)
     assert c["entropy"] <= 1e-12 and c["tau_mean"] == pytest.approx(4.15e-3, abs=5e-4), c
+    assert cli.main(["plot", str(out), "--surface", "--spectra", "-q"]) == 0
+    assert (out / "surface.png").stat().st_size > 1000 and (out / "spectra.png").stat().st_size > 1000
     assert cli.main(["run", "gubser", "--set", "dx=0.2", "--set", "T_sw=0", "--set", "snapshots=1",
                      "--out", str(tmp_path / "none"), "-q"]) == 0
     assert not (tmp_path / "none" / "surface.h5").exists()
+    assert cli.main(["plot", str(tmp_path / "none"), "--spectra", "-q"]) == 2
     with pytest.warns(UserWarning, match="a restarted run records no freeze-out surface"):
         assert cli.main(["run", "--restart", str(out / "snapshot_0001.h5"), "--set", "t_end=2.2",
                          "-q"]) == 0
     assert Surface.read(out / "surface.h5").n == 716  # (the first run's, untouched)
     assert cli.main(["run", "gubser", "--set", "T_sw=-0.1", "--out", str(tmp_path / "bad"), "-q"]) == 2
+
+
+def test_harmonics_against_quadrature():
+    """The Fourier coefficients V_n of the smooth Cooper-Frye integral (Bessel functions per
+    element, Bose-Einstein and Fermi-Dirac as series) against a direct (eta, phi) quadrature of
+    p.dSigma f(p.u/T) e^{i n phi} for random elements: 1e-10 relative to V_0 (measured 3e-13,
+    the series' cut at p_T = 0.3 GeV); V_0 with Boltzmann statistics is boltzmann_spectrum."""
+    from varsph.physics.cooper_frye import harmonics
+
+    rng = np.random.default_rng(1)
+    n = 6
+    dS = np.column_stack([rng.uniform(0.5, 1.0, n), rng.normal(0.0, 0.3, n), rng.normal(0.0, 0.3, n)])
+    v = rng.uniform(-0.5, 0.5, (n, 2))
+    T = rng.uniform(0.12, 0.16, n)
+    pT = np.array([0.3, 1.2, 2.5])
+    eta = np.linspace(-10.0, 10.0, 2001)
+    phi = np.linspace(0.0, 2.0 * np.pi, 241)[:-1]
+    E, PH = np.meshgrid(eta, phi, indexing="ij")
+    assert np.allclose(harmonics(pT, dS, v, T, PI_PLUS, (0,), "boltzmann")[0].real,
+                       boltzmann_spectrum(pT, dS, v, T, PI_PLUS), rtol=1e-14, atol=0)
+    for hadron in (PI_PLUS, PROTON):
+        V = harmonics(pT, dS, v, T, hadron, (0, 2, 3))
+        for i, p in enumerate(pT):
+            mT = np.hypot(p, hadron.mass)
+            ref = {k: 0.0j for k in (0, 2, 3)}
+            for a in range(n):
+                g = 1.0 / np.sqrt(1.0 - v[a] @ v[a])
+                pu = g * (mT * np.cosh(E) - p * (np.cos(PH) * v[a, 0] + np.sin(PH) * v[a, 1]))
+                pS = mT * np.cosh(E) * dS[a, 0] + p * (np.cos(PH) * dS[a, 1] + np.sin(PH) * dS[a, 2])
+                f = 1.0 / (np.exp(pu / T[a]) - hadron.statistics)
+                for k in ref:
+                    dphi = phi[1] - phi[0]
+                    ref[k] += np.trapezoid((pS * f * np.exp(1j * k * PH)).sum(axis=1) * dphi, eta)
+            norm = hadron.degeneracy / ((2.0 * np.pi) ** 3 * HBARC**3)
+            for k in ref:
+                assert abs(V[k][i] - norm * ref[k]) <= 1e-10 * abs(V[0][i]), (hadron.name, p, k)
+
+
+def test_flow_of_gubser_and_of_an_elliptic_event():
+    """Rotationally symmetric Gubser flow has no v_2, v_3 (to rounding) and Bose statistics
+    raise the pion yield; a Pb-Pb event at b = 8 fm (dx = 0.5 fm) frozen out at 0.200 GeV
+    (tau = 6.4 fm; at 0.150 GeV and dx = 0.4 fm: v_2 = 0.053 at tau = 10.5 fm) has v_2 > 0
+    relative to its participant plane Phi_2 (measured 0.0374 for eps_2 = 0.209), of the
+    opposite sign relative to the plane turned by 90 degrees."""
+    interp, _, _ = _surfaces(0.2, "number")
+    pT = np.linspace(0.05, 3.0, 20)
+    f, fb = interp.flow(PI_PLUS, pT=pT), interp.flow(PI_PLUS, pT=pT, statistics="boltzmann")
+    assert abs(f["v2"]) < 1e-12 and abs(f["v3"]) < 1e-12
+    assert 1.05 < f["dN/dy"] / fb["dN/dy"] < 1.2 and 0.5 < f["mean_pT"] < 1.0
+    sim = get("heavy_ion").build(dx=0.5, b=8.0, t_end=30.0)
+    (s,) = freeze_out(sim, SwitchingSurface(0.200))
+    phi2, phi3 = sim.notes["Phi_2"], sim.notes["Phi_3"]
+    f = s.flow(PI_PLUS, {2: phi2, 3: phi3}, pT=pT)
+    assert 0.02 < f["v2"] < 0.06 and f["v3"] > 0.0, f  # (measured 0.0374, 0.0115)
+    assert s.flow(PI_PLUS, {2: phi2 + np.pi / 2}, pT=pT)["v2"] == pytest.approx(-f["v2"], rel=1e-9)
+    assert 0.5 < f["mean_pT"] < 0.9 and f["dN/dy"] > 10.0

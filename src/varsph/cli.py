@@ -20,6 +20,8 @@ from . import config, ensemble, problems, runner
 from ._version import __version__
 from .engine.memory import manage_process_heap
 from .errors import ConfigError, RunInterrupted, VarsphError
+from .freezeout import SURFACE_NAME, Surface
+from .io import load
 from .simulation import Simulation
 
 # plotting, validate and bench are imported inside the commands that use them (start-up time,
@@ -165,6 +167,8 @@ def _cmd_plot(args: argparse.Namespace) -> int:
         return 0
     if args.observable or args.x:
         raise ConfigError(f"--observable and --x plot an ensemble folder; {target} holds no summary.csv")
+    if args.surface or args.spectra:
+        return _plot_freezeout(args, target)
     if args.diagnostics:
         png = plot_diagnostics(target, args.output)
     else:
@@ -178,6 +182,41 @@ def _cmd_plot(args: argparse.Namespace) -> int:
         png = plot_snapshot(target, args.output, fields=args.field, resolution=args.resolution, z=args.z)
     if not args.quiet:
         print(f"wrote {png}")
+    return 0
+
+
+def _plot_freezeout(args: argparse.Namespace, target: Path) -> int:
+    """``varsph plot RUN --surface / --spectra``: from the run's ``surface.h5``; the flow is
+    taken relative to the event's participant planes (``Phi_2``, ``Phi_3`` of its initial
+    snapshot), else to the x axis."""
+    from .plotting import plot_spectra, plot_surface  # (start-up time: see the imports above)
+
+    folder = target if target.is_dir() else target.parent
+    path = folder / SURFACE_NAME
+    if not path.exists():
+        raise ConfigError(f"no {SURFACE_NAME} in {folder}: run a problem with T_sw > 0 "
+                          "(gubser, heavy_ion) to record the freeze-out surface")
+    surface = Surface.read(path)
+    if args.surface:
+        png = plot_surface(surface, args.output if args.output and not args.spectra
+                           else folder / "surface.png")
+        if not args.quiet:
+            print(f"wrote {png}")
+    if args.spectra:
+        planes = {2: 0.0, 3: 0.0}
+        first = folder / "snapshot_0000.h5"
+        if first.exists():
+            notes = load(first).config.get("notes") or {}
+            planes = {n: float(notes.get(f"Phi_{n}", 0.0)) for n in (2, 3)}
+        png, table = plot_spectra(surface, args.output if args.output and not args.surface
+                                  else folder / "spectra.png", planes)
+        if not args.quiet:
+            print(f"{'hadron':<6} {'dN/dy':>10} {'<pT> GeV':>9} {'v2':>9} {'v3':>9}  (planes "
+                  + ", ".join(f"Psi_{n} = {a:.4f}" for n, a in planes.items()) + ")")
+            for name, row in table.items():
+                print(f"{name:<6} {row['dN/dy']:10.4g} {row['mean_pT']:9.4f} {row['v2']:9.5f} "
+                      f"{row['v3']:9.5f}")
+            print(f"wrote {png}")
     return 0
 
 
@@ -273,6 +312,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--field", action="append", help="field to draw (repeatable): density, pressure, "
                    "velocity, speed, velocity_x/y/z, internal_energy, entropy, smoothing_length, ...")
     p.add_argument("--diagnostics", action="store_true", help="draw the conservation history of RUN_DIR")
+    p.add_argument("--surface", action="store_true", help="draw RUN_DIR's freeze-out surface "
+                   "(surface.h5): tau* and the normal's direction against r")
+    p.add_argument("--spectra", action="store_true", help="pi+, K+, p spectra and v_2, v_3 from "
+                   "RUN_DIR's freeze-out surface (smooth Cooper-Frye), with a table")
     p.add_argument("--resolution", type=int, default=200, help="map grid points along the longer side")
     p.add_argument("--z", type=float, help="3-D: height of the slice (default: the mid-plane)")
     p.add_argument("-o", "--output", help="PNG to write (default: next to the input)")

@@ -39,7 +39,7 @@ import numpy as np
 from ._version import __version__
 from .errors import ConfigError, ConvergenceError, StateError
 from .exact import gubser_freezeout, gubser_freezeout_edge, gubser_freezeout_surface
-from .physics.cooper_frye import PI_PLUS, Hadron, boltzmann_spectrum
+from .physics.cooper_frye import PI_PLUS, Hadron, boltzmann_spectrum, harmonics
 from .physics.eos import HBARC
 from .physics.switching import (
     crossing_fraction,
@@ -168,6 +168,39 @@ class Surface:
         """``dN / (dy p_T dp_T)`` [GeV**-2] of the elements, Boltzmann, no ``delta f``
         (:func:`varsph.physics.cooper_frye.boltzmann_spectrum`; ``pT`` [GeV])."""
         return boltzmann_spectrum(pT, self.dSigma, self.v, self.T, hadron)
+
+    def flow(self, hadron: Hadron = PI_PLUS, planes: dict[int, float] | None = None,
+             pT: np.ndarray | None = None, statistics: str = "quantum",
+             isotherm_only: bool = False) -> dict[str, Any]:
+        """Spectra and flow of ``hadron`` from the whole surface (``isotherm_only``: the
+        crossing elements alone, without the ``tau0`` face, as :func:`compare_with_gubser`
+        compares), smooth Cooper-Frye with the hadron's quantum statistics (or
+        ``"boltzmann"``), ideal (no ``delta f``: refused for a surface with shear stress).
+
+        ``planes`` maps ``n`` to the event-plane angle ``Psi_n`` [rad] the ``v_n`` are taken
+        relative to (default ``{2: 0, 3: 0}``; the participant planes of an event are
+        ``Phi_2``, ``Phi_3`` in ``sim.notes``); ``pT`` the grid [GeV] (default 0.01-4 GeV,
+        120 points) for the spectrum and the integrals. Returns ``pT``, ``spectrum``
+        ``dN/(dy p_T dp_T)`` [GeV**-2], ``v_n(pT)`` per order (keys ``"v2(pT)"``, ...), and
+        the integrated ``dN/dy``, ``mean_pT`` [GeV] and ``v2``, ``v3``, ... (the trapezoidal
+        rule over ``pT``).
+        """
+        if self.pi is not None and np.any(self.pi != 0.0):
+            raise ConfigError("the surface carries shear stress: its spectra need the Grad delta f, "
+                              "which is not implemented yet (ideal surfaces only)")
+        planes = {2: 0.0, 3: 0.0} if planes is None else {int(n): float(a) for n, a in planes.items()}
+        grid = np.linspace(0.01, 4.0, 120) if pT is None else np.asarray(pT, dtype=np.float64)
+        part = self.select(self.crossing) if isotherm_only else self
+        V = harmonics(grid, part.dSigma, part.v, part.T, hadron, (0, *sorted(planes)), statistics)
+        V0 = V[0].real
+        dN = float(np.trapezoid(grid * V0, grid))
+        out: dict[str, Any] = {"pT": grid, "spectrum": V0, "dN/dy": dN,
+                               "mean_pT": float(np.trapezoid(grid**2 * V0, grid)) / dN}
+        for n, psi in sorted(planes.items()):
+            Vn = (V[n] * np.exp(-1j * n * psi)).real
+            out[f"v{n}(pT)"] = Vn / V0
+            out[f"v{n}"] = float(np.trapezoid(grid * Vn, grid)) / dN
+        return out
 
     def write(self, path: str | Path) -> Path:
         """Write the surface to ``path`` (HDF5, group ``Surface``: one dataset per array,

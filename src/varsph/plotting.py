@@ -20,7 +20,9 @@ from . import problems
 from .diagnostics import DiagnosticsLog
 from .engine.kernels import kernel_all, kernel_id
 from .errors import ConfigError, unknown_name
+from .freezeout import Surface
 from .io import Snapshot, load
+from .physics.cooper_frye import HADRONS
 from .physics.eos import HBARC, ConformalGas
 from .physics.qcd_eos import JOIN_WINDOW, hadron_gas, hotqcd, qcd_eos
 
@@ -316,6 +318,81 @@ def plot_ensemble(rows: Sequence[dict[str, Any]], path: str | Path, observable: 
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out, observable
+
+
+def plot_surface(surface: Surface, path: str | Path) -> Path:
+    """The freeze-out surface of a run (``surface.h5``): the crossing time ``tau*`` against the
+    distance ``r*`` from the centre, and the direction of the normal as the angle
+    ``atan2(dSigma_r, dSigma_tau)`` (0: a ``tau = const`` element; beyond +-45 degrees:
+    spacelike), one dot per element (the ``tau0`` face in grey)."""
+    plt = _pyplot()
+    r = np.hypot(surface.x, surface.y)
+    cross = surface.crossing
+    with np.errstate(divide="ignore", invalid="ignore"):
+        radial = np.where(r > 0, (surface.dSigma[:, 1] * surface.x + surface.dSigma[:, 2] * surface.y)
+                          / r, 0.0)
+    angle = np.degrees(np.arctan2(radial, surface.dSigma[:, 0]))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    axes[0].plot(r[~cross], surface.tau[~cross], ".", ms=2, color="0.6", label="tau0 face")
+    axes[0].plot(r[cross], surface.tau[cross], ".", ms=2, label="T = T_sw")
+    axes[0].set_xlabel("r* [fm]")
+    axes[0].set_ylabel("tau* [fm]")
+    axes[0].legend(fontsize=8)
+    axes[1].plot(r[cross], angle[cross], ".", ms=2)
+    for level in (-45.0, 0.0, 45.0):
+        axes[1].axhline(level, color="k", lw=0.5, ls="-" if level == 0.0 else ":")
+    axes[1].set_xlabel("r* [fm]")
+    axes[1].set_ylabel("normal: atan2(dSigma_r, dSigma_tau) [deg]")
+    fig.suptitle(f"freeze-out surface, T_sw = {surface.T_sw_GeV:g} GeV: {surface.n} elements"
+                 + ("" if surface.complete else " (incomplete)"))
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_spectra(surface: Surface, path: str | Path, planes: dict[int, float] | None = None
+                 ) -> tuple[Path, dict[str, dict[str, float]]]:
+    """pT spectra ``dN/(dy p_T dp_T)`` of pi+, K+ and p and their ``v_2(p_T)``, ``v_3(p_T)``
+    relative to ``planes`` (``n -> Psi_n`` [rad]; default 0) from a freeze-out surface, smooth
+    Cooper-Frye with quantum statistics (:meth:`varsph.freezeout.Surface.flow`). Returns the
+    image and, per species, ``dN/dy``, ``mean_pT`` [GeV], ``v2``, ``v3``."""
+    plt = _pyplot()
+    planes = {2: 0.0, 3: 0.0} if planes is None else planes
+    pT = np.linspace(0.02, 3.0, 60)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    table = {}
+    for hadron in HADRONS.values():
+        f = surface.flow(hadron, planes, pT=pT)
+        table[hadron.name] = {k: f[k] for k in ("dN/dy", "mean_pT", "v2", "v3") if k in f}
+        line = axes[0].semilogy(pT, f["spectrum"], label=hadron.name)[0]
+        for n, style in ((2, "-"), (3, "--")):
+            if f"v{n}(pT)" in f:
+                axes[1].plot(pT, f[f"v{n}(pT)"], style, color=line.get_color(), label=f"{hadron.name} v{n}")
+    axes[0].set_xlabel("p_T [GeV]")
+    axes[0].set_ylabel("dN/(dy p_T dp_T) [GeV^-2]")
+    axes[0].legend(fontsize=8)
+    axes[1].axhline(0.0, color="k", lw=0.5)
+    axes[1].set_xlabel("p_T [GeV]")
+    axes[1].set_ylabel("v_n (p_T)")
+    axes[1].legend(fontsize=7, ncol=2)
+    fig.suptitle(f"smooth Cooper-Frye at T_sw = {surface.T_sw_GeV:g} GeV (quantum statistics, "
+                 "no decays)")
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out, table
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def _named_eos(name: str, window: tuple[float, float]):
