@@ -215,14 +215,23 @@ def test_invalid_sweep_value_fails_that_event_only(client, tmp_path):
     assert stored["status"] == "failed" and "n_left" in stored["row"]["error"]
 
 
-def test_heavy_ion_events_report_their_eccentricities(client, tmp_path):
-    base = {"problem": {"name": "heavy_ion", "dx": 0.5}, "run": {"t_end": 0.8}, "output": {"snapshots": 0}}
-    res = ensemble.run(spec(base=base, events=2), client, out=tmp_path / "hi")
+def test_heavy_ion_events_report_their_eccentricities_and_flow(client, tmp_path):
+    """Two Glauber events (seeds 1, 2) at b = 8 fm, frozen out at T_sw = 0.25 GeV (tau ~ 4 fm):
+    their eccentricities, momentum anisotropy and the pi+ yield and flow of their surfaces."""
+    base = {"problem": {"name": "heavy_ion", "dx": 0.5, "b": 8.0, "T_sw": 0.25},
+            "run": {"t_end": 6.0}, "output": {"snapshots": 0}}
+    res = ensemble.run(spec(base=base, events=2, flow=["pi+"]), client, out=tmp_path / "hi")
     assert [r["seed"] for r in res.rows] == [1, 2]
     assert all(r["status"] == "done" for r in res.rows), res.rows
     assert all(0 < r["eps_2"] < 1 and 0 < r["eps_3"] < 1 and r["npart"] > 2 for r in res.rows)
     assert res.rows[0]["eps_2"] != res.rows[1]["eps_2"]
-    assert all(abs(r["eps_p"]) < 1 for r in res.rows)
+    assert all(0 < r["eps_p"] < 1 for r in res.rows)
+    assert all(r["surface_complete"] and r["pi+_dN_dy"] > 10 and 0 < r["pi+_v2"] < 0.1 for r in res.rows)
+    assert (tmp_path / "hi" / "event_0000" / "surface.h5").exists()
+    with pytest.raises(ConfigError, match="unknown hadron in ensemble.flow 'pion'"):
+        spec(base=base, flow=["pion"])
+    with pytest.raises(ConfigError, match="ensemble.flow needs a freeze-out surface"):
+        spec(flow=["pi+"])
 
 
 def test_a_killed_worker_has_its_event_retried(tmp_path):

@@ -52,6 +52,7 @@ from . import config, problems, runner
 from ._version import __version__
 from .engine.threads import set_threads
 from .errors import ConfigError, VarsphError, unknown_name
+from .physics.cooper_frye import HADRONS
 from .plotting import plot_state
 from .problems._base import coerce
 
@@ -70,6 +71,9 @@ ENSEMBLE_KEYS: dict[str, tuple[Any, str]] = {
                    "single-threaded worker per core)"),
     "plots": (False, "also draw final.png in every event folder, as `varsph run` does"),
     "out": ("", "output folder (default: runs/ENSEMBLE_FILE_STEM); --out overrides it"),
+    "flow": ([], "hadrons (pi+, K+, p) whose dN/dy, <pT>, v2 and v3 of the event's freeze-out "
+                 "surface (problems with T_sw > 0) go into the summary, v_n relative to the "
+                 "event's participant planes"),
     "sweep": ({}, "table of what varies: KEY = [values] or KEY = {min = .., max = ..}"),
 }
 """The keys of the ``[ensemble]`` table: name -> (default, description)."""
@@ -107,6 +111,7 @@ class EnsembleSpec:
     ics_parameter: str = "trento_file"
     threads: int = 1
     plots: bool = False
+    flow: list[str] = field(default_factory=list)
     out: Path | None = None
     source: str = "<dict>"
 
@@ -169,7 +174,7 @@ def from_dict(doc: Mapping[str, Any], base_dir: str | Path = ".", source: str = 
             raise ConfigError(f"[{s}] must be a table of key = value pairs, got {t!r}")
         base.setdefault(s, {}).update(t)
     base_cfg = config.resolve(base)  # (a bad base configuration is an error of the whole ensemble)
-    get = {k: coerce(f"ensemble.{k}", table[k], d) if k in table and k != "sweep" else d
+    get = {k: coerce(f"ensemble.{k}", table[k], d) if k in table and k not in ("sweep", "flow") else d
            for k, (d, _) in ENSEMBLE_KEYS.items()}
     spec = EnsembleSpec(base=base, events=get["events"], seed=None if get["seed"] is None else
                         int(coerce("ensemble.seed", get["seed"], 0)),
@@ -177,6 +182,16 @@ def from_dict(doc: Mapping[str, Any], base_dir: str | Path = ".", source: str = 
                         ics_parameter=get["ics_parameter"], threads=get["threads"],
                         plots=get["plots"], out=Path(get["out"]) if get["out"] else None,
                         source=source)
+    flow = table.get("flow", [])
+    if not isinstance(flow, list) or not all(isinstance(h, str) for h in flow):
+        raise ConfigError(f"ensemble.flow must be a list of hadron names, got {flow!r}")
+    for h in flow:
+        if h not in HADRONS:
+            raise unknown_name("hadron in ensemble.flow", h, HADRONS)
+    if flow and not (base_cfg.params.get("T_sw") or "T_sw" in table.get("sweep", {})):
+        raise ConfigError(f"ensemble.flow needs a freeze-out surface: problem {base_cfg.problem!r} "
+                          "has no T_sw > 0 (gubser and heavy_ion have)")
+    spec.flow = list(dict.fromkeys(flow))
     if spec.events < 1:
         raise ConfigError(f"ensemble.events must be >= 1, got {spec.events}")
     if spec.threads < 1:
@@ -284,11 +299,13 @@ def design_points(spec: EnsembleSpec) -> list[dict[str, Any]]:
     return [{**g, **c} for g in grid for c in cube]
 
 
-def _digest(cfg: Mapping[str, Any], threads: int) -> str:
-    """Hash of a resolved configuration (without its output folder) and the thread count."""
+def _digest(cfg: Mapping[str, Any], threads: int, flow: Sequence[str] = ()) -> str:
+    """Hash of a resolved configuration (without its output folder), the thread count and
+    the hadrons of the flow columns (an event is complete when its row has them)."""
     doc = {s: dict(t) for s, t in cfg.items()}
     doc.get("output", {}).pop("dir", None)
-    text = json.dumps({"config": doc, "threads": int(threads)}, sort_keys=True, default=str)
+    extra = {"flow": list(flow)} if flow else {}
+    text = json.dumps({"config": doc, "threads": int(threads), **extra}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -315,7 +332,7 @@ def expand(spec: EnsembleSpec, out: str | Path | None = None) -> list[Event]:
                 try:
                     cfg = config.resolve(spec.base, values).to_dict()
                     cfg["output"]["dir"] = str(root / name)
-                    events.append(Event(index, name, p, values, cfg, _digest(cfg, spec.threads)))
+                    events.append(Event(index, name, p, values, cfg, _digest(cfg, spec.threads, spec.flow)))
                 except ConfigError as e:
                     bad = _digest({"values": {k: str(v) for k, v in values.items()}}, spec.threads)
                     events.append(Event(index, name, p, values, None, bad, error=f"ConfigError: {e}"))
@@ -345,7 +362,8 @@ def _write_json(path: Path, doc: Any) -> None:
 
 
 def run_event(name: str, cfg_doc: dict[str, dict[str, Any]], digest: str, root: str | Path,
-              values: dict[str, Any] | None = None, threads: int = 1, plots: bool = False) -> dict[str, Any]:
+              values: dict[str, Any] | None = None, threads: int = 1, plots: bool = False,
+              flow: Sequence[str] = ()) -> dict[str, Any]:
     """Run one event into ``root/name`` and return its summary row (never raises for a failed
     run: the row's ``status`` is ``"failed"`` and ``error`` names the error).
 
@@ -353,7 +371,10 @@ def run_event(name: str, cfg_doc: dict[str, dict[str, Any]], digest: str, root: 
     ``varsph run`` does, into a temporary folder ``root/.name.partial-XXXX`` that is renamed to
     ``root/name`` when the run ends (done or failed), with ``event.json`` (status, digest, row).
     Temporary folders of earlier attempts (a worker that died) are removed and counted in the
-    row's ``attempts``. ``threads`` is the number of compiled-loop threads used.
+    row's ``attempts``. ``threads`` is the number of compiled-loop threads used; ``flow`` the
+    hadrons whose ``NAME_dN_dy``, ``NAME_mean_pT``, ``NAME_v2``, ``NAME_v3`` of the freeze-out
+    surface are added (:meth:`varsph.freezeout.Surface.flow`, relative to the participant
+    planes ``Phi_2``, ``Phi_3`` of ``sim.notes``), with ``surface_complete``.
     """
     root = Path(root)
     final = root / name
@@ -373,13 +394,22 @@ def run_event(name: str, cfg_doc: dict[str, dict[str, Any]], digest: str, root: 
         set_threads(min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))
         cfg = config.resolve(cfg_doc)
         sim = runner.build(cfg)
-        runner.execute(sim, cfg, partial, times=cfg.snapshot_times(sim.state.time), progress="off",
-                       recorded_dir=final)
+        surface = runner.execute(sim, cfg, partial, times=cfg.snapshot_times(sim.state.time),
+                                 progress="off", recorded_dir=final)
         if plots:
             plot_state(sim, partial / "final.png")
         row.update(status="done", steps=sim.state.step, time=sim.state.time)
         row.update({k: sim.log.max_drift(k) for k in _DRIFTS if k in sim.log.rows[-1]})
         row.update(problems.get(cfg.problem).observe(sim))
+        if flow:
+            if surface is None:
+                raise ConfigError("ensemble.flow: this event records no freeze-out surface (T_sw = 0)")
+            planes = {n: float(sim.notes.get(f"Phi_{n}", 0.0)) for n in (2, 3)}
+            row["surface_complete"] = bool(surface.complete)
+            for h in flow:
+                f = surface.flow(HADRONS[h], planes)
+                row.update({f"{h}_dN_dy": f["dN/dy"], f"{h}_mean_pT": f["mean_pT"],
+                            f"{h}_v2": f["v2"], f"{h}_v3": f["v3"]})
     except Exception as e:  # noqa: BLE001 - a failed event is recorded, never stops the others
         row["error"] = f"{type(e).__name__}: {e}"
         if not isinstance(e, VarsphError):
@@ -667,7 +697,8 @@ def _run_on_dask(root: Path, todo: list[Event], spec: EnsembleSpec, rows: dict[s
     futures = {}
     for ev in todo:
         f = client.submit(run_event, ev.name, ev.config, ev.digest, str(root.resolve()), ev.values,
-                          spec.threads, spec.plots, key=f"varsph-{ev.name}-{uuid.uuid4().hex[:12]}",
+                          spec.threads, spec.plots, spec.flow,
+                          key=f"varsph-{ev.name}-{uuid.uuid4().hex[:12]}",
                           pure=False)
         futures[f] = ev
     pending = set(futures)
