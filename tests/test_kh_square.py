@@ -192,7 +192,7 @@ def test_kh_hexagonal_lattice_option():
     assert abs(sim.state.amounts.sum() - 1.5) < 1e-12
     assert kh.mode_amplitude(sim) == pytest.approx(0.01, rel=0.05)
     with pytest.raises(ConfigError, match="lattice"):
-        KH.build(n=32, lattice="glass")
+        KH.build(n=32, lattice="honeycomb")  # (glass is a lattice now: tests/test_glass.py)
 
 
 # ---------------------------------------------------------------------------- slow validation runs

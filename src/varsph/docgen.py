@@ -50,6 +50,8 @@ API = [
     ("varsph.formulations.relativistic", ["RelativisticFormulation", "SRRates", "recover_entropy",
                              "recover_energy", "recover_dual",
                              "conserved_from_primitive"]),
+    ("varsph.ics.glass", ["glass", "cached_glass", "make_glass", "tile", "fill", "density_error",
+                          "relax", "save", "Glass"]),
     ("varsph.engine.kernels", ["Kernel"]),
     ("varsph.engine.geometry", ["Domain", "MetricDomain", "milne", "geometry_from_dict"]),
     ("varsph.engine.neighbours", ["find_pairs"]),

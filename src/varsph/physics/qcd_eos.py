@@ -14,14 +14,13 @@ from __future__ import annotations
 import hashlib
 import importlib.metadata
 import json
-import os
 import zipfile
-from pathlib import Path
 from typing import Any
 
 import numba as nb
 import numpy as np
 
+from ..cache import cache_dir, save_npz
 from ..errors import ConfigError, StateError
 from .eos import HBARC
 
@@ -388,12 +387,6 @@ class TabulatedEOS:
         return f"TabulatedEOS({self.name!r}, {self.nodes} nodes)"
 
 
-def _cache_dir() -> Path:
-    root = os.environ.get("VARSPH_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "varsph")
-    return Path(root)
-
-
 def table_from(joined: JoinedQCD, name: str, nodes: int = 4000,
                T_range: tuple[float, float] = (0.06, 0.95)) -> TabulatedEOS:
     """Tabulate ``joined`` on ``nodes`` points uniform in ``ln s`` for ``T`` in ``T_range``
@@ -436,7 +429,7 @@ def qcd_eos(name: str = "hotqcd", window: tuple[float, float] = JOIN_WINDOW,
                       "mass_cut": float(mass_cut), "nodes": int(nodes), "version": 2,
                       "particle": pdg}, sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
-    path = _cache_dir() / f"eos_{name}_{digest}.npz"
+    path = cache_dir() / f"eos_{name}_{digest}.npz"
     if cache and path.is_file():
         try:
             with np.load(path, allow_pickle=False) as z:
@@ -448,9 +441,6 @@ def qcd_eos(name: str = "hotqcd", window: tuple[float, float] = JOIN_WINDOW,
     eos = table_from(JoinedQCD(window, mass_cut), name, nodes)
     eos.info.update({"window": [float(w) for w in window], "mass_cut": float(mass_cut)})
     if cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, x0=eos.x0, dx=eos.dx, lnT=eos.lnT, cs2=eos.cs2, lnP=eos.lnP,
+        save_npz(path, x0=eos.x0, dx=eos.dx, lnT=eos.lnT, cs2=eos.cs2, lnP=eos.lnP,
                  dlnP=eos.dlnP, info=json.dumps(eos.info))
-        os.replace(tmp, path)
     return eos

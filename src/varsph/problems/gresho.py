@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..exact import gresho_pressure, gresho_velocity
+from ..ics.glass import glass
 from ..simulation import Simulation
 from . import lattice
 from ._base import Problem, check_common, dissipation_from
@@ -20,7 +21,7 @@ from ._base import Problem, check_common, dissipation_from
 PARAMETERS: dict[str, tuple[Any, str]] = {
     "n": (64, "particles per unit length"),
     "gamma": (5.0 / 3.0, "adiabatic index"),
-    "lattice": ("hexagonal", "initial lattice: hexagonal or cubic"),
+    "lattice": ("hexagonal", "initial lattice: hexagonal, cubic, or glass (varsph.ics.glass)"),
     "t_end": (1.0, "end time"),
     "viscosity": (False, "artificial viscosity and conductivity (SPEC §7)"),
 }
@@ -31,7 +32,10 @@ def build(p: dict[str, Any]) -> Simulation:
     if n < 16:
         raise ConfigError(f"n must be >= 16 particles per unit length, got {n}")
     check_common(p)
-    pos = lattice.uniform(n, [0.0, 0.0], [1.0, 1.0], kind=p["lattice"])
+    if p["lattice"] == "glass":
+        pos = glass(2, n, 1.0, p["kernel"], p["eta"])
+    else:
+        pos = lattice.uniform(n, [0.0, 0.0], [1.0, 1.0], kind=p["lattice"])
     N = len(pos)
     dxy = pos - 0.5
     r = np.sqrt((dxy**2).sum(axis=1))

@@ -11,7 +11,8 @@ eqs. 6-9, :func:`mode_amplitude`) grows on the time scale
 ``tau_KH = (rho1 + rho2) lambda / (sqrt(rho1 rho2) |U1 - U2|) = 1.06`` with ``lambda = 1/2``.
 
 Particles (equal masses). Two lattices from :mod:`.lattice` (``lattice``: cubic, or hexagonal
-i.e. triangular): ``n`` points per unit length
+i.e. triangular; or two glasses, :mod:`varsph.ics.glass`, moved the same way particle by
+particle): ``n`` points per unit length
 in the light gas (rows filling ``[0, 0.25)`` and ``[0.75, 1)``) and ``n sqrt(rho2 / rho1)`` in
 the band, so that the stepped density is ``rho1`` / ``rho2``. The rows are then moved in ``y``
 by the inverse cumulative mass of the smoothed profile: a row holding ``c_j`` particles after
@@ -39,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..ics.glass import glass
 from ..simulation import Simulation
 from . import lattice
 from ._base import Problem, check_common, dissipation_from
@@ -49,7 +51,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "rho2": (2.0, "density of the band 0.25 < y < 0.75"),
     "U1": (0.5, "x velocity outside the band"),
     "U2": (-0.5, "x velocity of the band"),
-    "lattice": ("cubic", "particle lattice: cubic or hexagonal (triangular)"),
+    "lattice": ("cubic", "particle lattice: cubic, hexagonal (triangular), or glass (one per "
+                         "density, varsph.ics.glass)"),
     "L": (0.025, "smoothing length of the interface profiles"),
     "amplitude": (0.01, "amplitude of the seed v_y = amplitude sin(4 pi x)"),
     "P0": (2.5, "uniform pressure"),
@@ -137,8 +140,10 @@ def initial_positions(p: dict[str, Any]) -> np.ndarray:
 
         def make(counts, lower, upper):
             return lattice.hexagonal(counts[0], counts[1], lower, upper)
+    elif p["lattice"] == "glass":
+        return _glass_positions(p, n_band)
     else:
-        raise ConfigError(f"lattice must be 'cubic' or 'hexagonal', got {p['lattice']!r}")
+        raise ConfigError(f"lattice must be 'cubic', 'hexagonal' or 'glass', got {p['lattice']!r}")
     pos = np.concatenate([
         make([n, k_light], [0.0, 0.0], [1.0, 0.25]),
         make([n_band, k_band], [0.0, 0.25], [1.0, 0.75]),
@@ -149,6 +154,27 @@ def initial_positions(p: dict[str, Any]) -> np.ndarray:
     m = 0.5 * (rho1 + rho2) / len(pos)
     y_rows = _invert_mass(m * (before + 0.5 * counts), rho1, rho2, L)
     pos[:, 1] = y_rows[row_of]
+    return pos
+
+
+def _glass_positions(p: dict[str, Any], n_band: int) -> np.ndarray:
+    """Particle positions on two glasses (:mod:`varsph.ics.glass`): ``n x n/2`` particles in the
+    light gas (a periodic glass of ``[0, 1) x [0.5)`` put on ``[0.75, 1.25)`` mod 1) and
+    ``n_band x n_band/2`` in the band, each moved in ``y`` by the inverse cumulative mass of the
+    smoothed profile (its stepped mass coordinate ``mu(y)`` mapped onto
+    :func:`enclosed_mass`), as the lattices' rows are."""
+    n, rho1, rho2, L = p["n"], p["rho1"], p["rho2"], p["L"]
+    light = glass(2, [n, max(1, int(round(n / 2)))], [1.0, 0.5], p["kernel"], p["eta"])
+    band = glass(2, [n_band, max(1, int(round(n_band / 2)))], [1.0, 0.5], p["kernel"], p["eta"])
+    light[:, 1] = np.mod(light[:, 1] + 0.75, 1.0)
+    band[:, 1] += 0.25
+    pos = np.concatenate([light, band])
+    m = 0.5 * (rho1 + rho2) / len(pos)
+    r1, r2 = m * len(light) / 0.5, m * len(band) / 0.5  # (the stepped densities of the glasses)
+    y = pos[:, 1]
+    mu = np.select([y < 0.25, y < 0.75], [r1 * y, r1 * 0.25 + r2 * (y - 0.25)],
+                   r1 * 0.25 + r2 * 0.5 + r1 * (y - 0.75))
+    pos[:, 1] = np.minimum(_invert_mass(mu, rho1, rho2, L), np.nextafter(1.0, 0.0))
     return pos
 
 

@@ -1,8 +1,9 @@
 """Sedov-Taylor point blast (VALIDATION N2) in 2-D and 3-D.
 
-A uniform lattice of equal-mass particles in the periodic box ``[-1/2, 1/2)^d`` with density
-``rho0`` and a cold ambient pressure ``P0``; the energy ``E`` is deposited in the particles inside
-one kernel support around the centre, weighted by the kernel. The shock radius follows
+A uniform lattice (or glass, :mod:`varsph.ics.glass`) of equal-mass particles in the periodic
+box ``[-1/2, 1/2)^d`` with density ``rho0`` and a cold ambient pressure ``P0``; the energy ``E``
+is deposited in the particles inside one kernel support around the centre, weighted by the
+kernel. The shock radius follows
 ``R_s = xi0 (E t^2 / rho0)^(1/(d+2))`` with ``xi0`` from the similarity equations
 (:func:`varsph.exact.sedov_xi0`).
 """
@@ -17,6 +18,7 @@ from ..engine.evaluation import default_eta
 from ..engine.kernels import Kernel
 from ..errors import ConfigError
 from ..exact import sedov_xi0
+from ..ics.glass import glass
 from ..simulation import Simulation
 from . import lattice
 from ._base import Problem, check_common, dissipation_from
@@ -28,7 +30,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "rho0": (1.0, "ambient density"),
     "P0": (1e-6, "ambient pressure"),
     "gamma": (5.0 / 3.0, "adiabatic index"),
-    "lattice": ("cubic", "initial lattice: cubic, or hexagonal (2-D)"),
+    "lattice": ("cubic", "initial lattice: cubic, hexagonal (2-D), or glass (varsph.ics.glass; "
+                         "use kernel M6 or a Wendland kernel in 3-D)"),
     "t_end": (None, "end time (default: when the similarity shock radius is 0.3)"),
     "viscosity": (True, "artificial viscosity and conductivity (SPEC §7)"),
     "courant": (0.15, "CFL number (the blast starts with a jump of u by ~1e9: with 0.3 the first "
@@ -51,7 +54,10 @@ def build(p: dict[str, Any]) -> Simulation:
         raise ConfigError(f"n must be >= 16 particles per unit length, got {n}")
     check_common(p, positive=("E", "rho0", "P0"))
     lo, hi = np.full(d, -0.5), np.full(d, 0.5)
-    pos = lattice.uniform(n, lo, hi, kind=p["lattice"])
+    if p["lattice"] == "glass":
+        pos = glass(d, n, hi - lo, p["kernel"], p["eta"]) + lo
+    else:
+        pos = lattice.uniform(n, lo, hi, kind=p["lattice"])
     N = len(pos)
     m = p["rho0"] / N
     g = p["gamma"]

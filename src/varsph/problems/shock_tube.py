@@ -3,7 +3,23 @@
 Equal-mass particles on lattices whose spacing gives each side its density. The tube ``[0, 1]``
 is made periodic by appending its mirror image on ``[1, 2]`` (``x -> 2 - x``, ``v -> -v``), which
 is equivalent to reflecting walls at ``x = 0`` and ``x = 1`` and leaves no free boundaries.
-In 2-D/3-D the tube is a slab, periodic across, with a lattice in the transverse directions.
+In 2-D/3-D the tube is a slab, periodic across, with a lattice in the transverse directions,
+or (``lattice = "glass"``) two glasses: each state fills its periodic stretch of the box (the left
+one ``[2 - x0, 2) + [0, x0)``, the right one ``[x0, 2 - x0)``) with a periodic glass
+(:mod:`varsph.ics.glass`) whose spacing gives its density, so that the spacings have the ratio
+``(rho_left / rho_right)^(1/d)`` (the left one tiled from blocks about a slab width long; the
+mass is the left state's over its count, the right one has as many particles as that mass and
+its density ask for). The glass set-up is periodic but not mirror-symmetric: the two Riemann
+problems are alike, not mirror images (the waves reach ``x = 0`` and ``x = 1`` after ``t = 0.2``
+for the default states). ``relax_contacts > 0`` relaxes the two glasses together at equal
+pressure (:func:`varsph.ics.glass.relax`, an isothermal gas with ``P`` equal on both sides);
+off by default, as the mass weight's equilibrium at a contact spreads it out and compresses
+both states, by 0.9 % after 300 steps at ``n_left = 40`` (docs/initial_conditions.md).
+
+3-D on M6 glasses (``n_left = 40``, ``layers = 8``, ``t = 0.2``): the post-shock plateau within
+1.3 % of the exact value and ``L1(rho) = 1.1e-2``; on the cubic lattice -9.2 % and ``3.4e-2``
+(M6), -6.9 % and ``2.9e-2`` (M4) (``benchmarks/glass_quality.py --sod``). M4 cannot be used on
+a 3-D glass at the default ``eta``: it pairs the particles (:mod:`varsph.ics.glass`).
 """
 
 from __future__ import annotations
@@ -13,8 +29,10 @@ from typing import Any
 
 import numpy as np
 
+from ..engine.geometry import Domain
 from ..errors import ConfigError
 from ..exact import riemann_solution, riemann_star
+from ..ics.glass import glass, relax, tile
 from ..simulation import Simulation
 from ._base import Problem, check_common, dissipation_from
 
@@ -31,6 +49,12 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "n_left": (400, "particles along x in the left state [0, x0)"),
     "dimension": (1, "1 (tube) or 2/3 (slab periodic across)"),
     "layers": (8, "2-D/3-D: lattice rows across the slab on the low-density side"),
+    "lattice": ("cubic", "2-D/3-D: cubic, or glass (a periodic glass per state, spacing ratio "
+                         "(rho_left/rho_right)^(1/d), varsph.ics.glass; use kernel M6 or a "
+                         "Wendland kernel in 3-D)"),
+    "relax_contacts": (0, "glass: steps at most of a relaxation of the two glasses together at "
+                          "equal pressure (0: none; it compresses the states by ~1 %: see "
+                          "docs/initial_conditions.md)"),
     "viscosity": (True, "artificial viscosity and conductivity (SPEC §7)"),
 }
 
@@ -62,11 +86,19 @@ def _segment(a: float, b: float, spacing: float) -> np.ndarray:
     return a + (np.arange(n) + 0.5) * (b - a) / n
 
 
+LATTICES = ("cubic", "glass")
+"""The arrangements of the slab (``lattice``)."""
+
+
 def build(p: dict[str, Any]) -> Simulation:
     check_states(p)
     d = p["dimension"]
     if d not in (1, 2, 3):
         raise ConfigError(f"dimension must be 1, 2 or 3, got {d}")
+    if p["lattice"] not in LATTICES:
+        raise ConfigError(f"lattice must be one of {', '.join(LATTICES)}, got {p['lattice']!r}")
+    if p["lattice"] == "glass":
+        return _build_glass(p)
     x0, nl = p["x0"], p["n_left"]
     rl, rr = p["rho_left"], p["rho_right"]
     min_n = 20 if d == 1 else 10
@@ -131,6 +163,82 @@ def build(p: dict[str, Any]) -> Simulation:
                                  reference=p["reference"], gamma=g, eta=p["eta"],
                                  courant=p["courant"], dissipation=dissipation_from(p))
     return sim
+
+
+def _build_glass(p: dict[str, Any]) -> Simulation:
+    """The slab on two glasses (``lattice = "glass"``, module docstring): ``(N, d)`` equal-mass
+    particles, each state in its periodic stretch of the box."""
+    d, x0, nl = p["dimension"], p["x0"], p["n_left"]
+    rl, rr, g = p["rho_left"], p["rho_right"], p["gamma"]
+    if d == 1:
+        raise ConfigError("lattice = 'glass' needs dimension 2 or 3 (a 1-D tube is a lattice)")
+    if nl < 10:
+        raise ConfigError(f"n_left must be >= 10, got {nl}")
+    if p["layers"] < 6:
+        raise ConfigError(f"layers must be >= 6 so that H < half the slab, got {p['layers']}")
+    if p["relax_contacts"] < 0:
+        raise ConfigError(f"relax_contacts must be >= 0, got {p['relax_contacts']}")
+    dxl = x0 / nl
+    dxr = dxl * (rl / rr) ** (1.0 / d)
+    w = p["layers"] * max(dxl, dxr)
+    _points((2.0 * x0 / dxl) * (w / dxl) ** (d - 1), "in the left state")
+    _points((2.0 * (1.0 - x0) / dxr) * (w / dxr) ** (d - 1), "in the right state")
+    k_l = max(1, int(round(w / dxl)))
+    # the left state: copies along x of one glass block about w long (a
+    # periodic glass tiles); the mass from its count, so that its density is exact
+    reps_l = max(1, int(round(2.0 * x0 / w)))
+    len_l = 2.0 * x0 / reps_l
+    n_l = max(1, int(round(len_l / dxl)))
+    block_l = _glass_block([n_l, *[k_l] * (d - 1)], [len_l, *[w] * (d - 1)], p)
+    left = tile(block_l, [len_l, *[w] * (d - 1)], [reps_l, *[1] * (d - 1)])
+    m = rl * 2.0 * x0 * w ** (d - 1) / len(left)
+    # the other state: one glass of as many particles as the mass and its density ask for (a
+    # glass takes any number: counts [N, 1, 1])
+    n_r = max(1, int(round(rr * 2.0 * (1.0 - x0) * w ** (d - 1) / m)))
+    right = _glass_block([n_r, *[1] * (d - 1)], [2.0 * (1.0 - x0), *[w] * (d - 1)], p)
+    left[:, 0] -= x0
+    left[left[:, 0] < 0.0, 0] += 2.0  # ([-x0, x0) -> [2 - x0, 2) + [0, x0))
+    left[left[:, 0] >= 2.0, 0] = np.nextafter(2.0, 0.0)
+    right[:, 0] += x0
+    pos = np.concatenate([left, right])
+    is_left = np.arange(len(pos)) < len(left)
+    box = np.array([2.0, *[w] * (d - 1)])
+    rho = np.where(is_left, rl, rr)
+    if p["relax_contacts"] > 0:  # (isothermal, equal pressure: P = T rho, T = 1 on the left)
+        pos = _relax_contacts(pos, box, m, rl / rho, p)
+    x = pos[:, 0]
+    vel = np.zeros_like(pos)
+    vel[:, 0] = np.where(is_left, np.where(x < 1.0, p["v_left"], -p["v_left"]),
+                         np.where(x < 1.0, p["v_right"], -p["v_right"]))
+    P = np.where(is_left, p["P_left"], p["P_right"])
+    u = P / ((g - 1.0) * rho)
+    return Simulation.from_arrays(pos, vel, m, u, dimension=d, box=box, periodic=True,
+                                  kernel=p["kernel"], reference=p["reference"], gamma=g,
+                                  eta=p["eta"], courant=p["courant"],
+                                  dissipation=dissipation_from(p))
+
+
+def _glass_block(counts: list[int], lengths: list[float], p: dict[str, Any]) -> np.ndarray:
+    """A glass of ``prod(counts)`` particles in the box ``[0, lengths)`` for the problem's
+    kernel and ``eta`` (cached)."""
+    return glass(len(counts), counts, lengths, p["kernel"], p["eta"])
+
+
+def _relax_contacts(pos: np.ndarray, box: np.ndarray, m: float, T: np.ndarray,
+                    p: dict[str, Any]) -> np.ndarray:
+    """The two glasses relaxed together (:func:`varsph.ics.glass.relax`, isothermal gas of
+    ``T`` per particle, ``(N,)``) for at most ``relax_contacts`` steps, until the rms
+    acceleration is below ``1e-5 c^2 / dx`` of the left state."""
+    d = pos.shape[1]
+    domain = Domain(d, box=box, periodic=True)
+    limit = 1e-5 * p["n_left"] / p["x0"]  # (c^2 = T = 1 on the left)
+
+    def done(it: int, positions: np.ndarray, r: Any) -> bool:
+        a = r.acceleration
+        return bool(np.sqrt(np.mean(np.einsum("ij,ij->i", a, a))) <= limit)
+
+    return relax(domain, pos, np.full(len(pos), m), temperature=T, kernel=p["kernel"],
+                 eta=p["eta"], max_iterations=p["relax_contacts"], done=done).positions
 
 
 def exact_profiles(p: dict[str, Any], x: np.ndarray, t: float) -> tuple[np.ndarray, ...]:

@@ -9,7 +9,11 @@ departure of the pressure from ``P0`` is a numerical error ("pressure blip", "su
 Particles have equal masses. The outside gas is a cubic lattice of ``n`` points per unit length
 with the square cut out; the square holds its own cubic lattice with spacing reduced by
 ``sqrt(rho_inside / rho_outside)`` (2 for the defaults, which makes the masses equal exactly).
-``n`` must be a multiple of 4 so that the square's edges fall between lattice rows. The mass is
+``n`` must be a multiple of 4 so that the square's edges fall between lattice rows. With
+``lattice = "glass"`` both lattices are periodic glasses (:mod:`varsph.ics.glass`): the outer
+one with the square cut out, the inner one filling the square; the contact is not re-relaxed
+(a relaxation with the mass weight's force would build that weight's error at the contact,
+which this test measures, into the initial state). The mass is
 ``m = M / N`` with ``M`` the integral of the density, so the total mass is exact.
 
 Each particle gets the internal energy of its region, ``u = P0 / ((gamma-1) rho_region)``, for
@@ -28,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..ics.glass import glass
 from ..simulation import Simulation
 from . import lattice
 from ._base import Problem, check_common, dissipation_from
@@ -42,7 +47,12 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "velocity_y": (0.0, "uniform advection velocity along y"),
     "viscosity": (False, "artificial viscosity and conductivity (SPEC §7); off for a contact test"),
     "t_end": (1.0, "end time (with advection the square returns after 1 / velocity)"),
+    "lattice": ("cubic", "cubic, or glass (a periodic glass outside with the square cut out and "
+                         "one of the square's spacing inside, varsph.ics.glass)"),
 }
+
+LATTICES = ("cubic", "glass")
+"""The arrangements of ``lattice``."""
 
 LOWER, UPPER = 0.25, 0.75
 """The square's edges (both axes)."""
@@ -53,6 +63,8 @@ def check_parameters(p: dict[str, Any]) -> None:
     check_common(p, positive=("rho_inside", "rho_outside", "P0"), finite=("velocity", "velocity_y"))
     if p["n"] < 16:
         raise ConfigError(f"n must be >= 16 particles per unit length for the kernel, got {p['n']}")
+    if p["lattice"] not in LATTICES:
+        raise ConfigError(f"lattice must be one of {', '.join(LATTICES)}, got {p['lattice']!r}")
     if p["n"] % 4:
         raise ConfigError(f"n must be a multiple of 4 (the square's edges lie between lattice rows), "
                           f"got {p['n']}")
@@ -67,10 +79,14 @@ def build(p: dict[str, Any]) -> Simulation:
     check_parameters(p)
     n = p["n"]
     ratio = np.sqrt(p["rho_inside"] / p["rho_outside"])
-    outer = lattice.cubic([n, n], [0.0, 0.0], [1.0, 1.0])
-    outer = outer[~inside(outer)]
     k = max(1, int(round((UPPER - LOWER) * n * ratio)))
-    inner = lattice.cubic([k, k], [LOWER, LOWER], [UPPER, UPPER])
+    if p["lattice"] == "glass":
+        outer = glass(2, n, 1.0, p["kernel"], p["eta"])
+        inner = glass(2, k, UPPER - LOWER, p["kernel"], p["eta"]) + LOWER
+    else:
+        outer = lattice.cubic([n, n], [0.0, 0.0], [1.0, 1.0])
+        inner = lattice.cubic([k, k], [LOWER, LOWER], [UPPER, UPPER])
+    outer = outer[~inside(outer)]
     pos = np.concatenate([outer, inner])
     area_in = (UPPER - LOWER) ** 2
     total = p["rho_outside"] * (1.0 - area_in) + p["rho_inside"] * area_in
