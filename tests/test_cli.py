@@ -92,3 +92,17 @@ def test_bench_writes_valid_json(tmp_path, capsys, start_times):
     out = capsys.readouterr().out
     assert "updates/s" in out
     assert ("start to first step" in out) == start_times
+
+
+def test_glass_command(tmp_path, monkeypatch, capsys):
+    """`varsph glass` relaxes (into a private cache), prints the quality and writes positions;
+    M4 in 3-D is refused with the pairing reason."""
+    import numpy as np
+
+    monkeypatch.setenv("VARSPH_CACHE", str(tmp_path / "cache"))
+    assert main(["glass", "2", "12", "--kernel", "M6", "--out", str(tmp_path / "g.npy")]) == 0
+    pos = np.load(tmp_path / "g.npy")
+    assert pos.shape == (144, 2) and np.all((pos >= 0) & (pos < 1))
+    assert "wrote" in capsys.readouterr().out
+    assert main(["glass", "3", "8", "-q"]) == 2
+    assert "pair" in capsys.readouterr().err

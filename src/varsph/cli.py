@@ -1,4 +1,4 @@
-"""Command-line interface: ``varsph list | run | ensemble | config | plot | validate | bench | eos``.
+"""Command-line interface: ``varsph list | run | ensemble | glass | config | plot | validate | bench | eos``.
 
 Errors of the :mod:`varsph.errors` kinds are printed as one line, without a traceback, and the
 process exits with status 2; a run stopped by SIGTERM or SIGINT exits with 128 + the signal
@@ -21,6 +21,7 @@ from ._version import __version__
 from .engine.memory import manage_process_heap
 from .errors import ConfigError, RunInterrupted, VarsphError
 from .freezeout import SURFACE_NAME, Surface
+from .ics.glass import OBJECTIVES, STARTS, cached_glass, save
 from .io import load
 from .simulation import Simulation
 
@@ -220,6 +221,21 @@ def _plot_freezeout(args: argparse.Namespace, target: Path) -> int:
     return 0
 
 
+def _cmd_glass(args: argparse.Namespace) -> int:
+    n = args.n[0] if len(args.n) == 1 else args.n
+    box = args.box[0] if len(args.box) == 1 else args.box
+    g = cached_glass(args.dimension, n, box, kernel=args.kernel, eta=args.eta, seed=args.seed,
+                     objective=args.objective, tolerance=args.tolerance, start=args.start,
+                     max_iterations=args.max_iterations, cache=not args.no_cache)
+    if not args.quiet:
+        print(g.summary())
+    if args.out:
+        path = save(args.out, g)
+        if not args.quiet:
+            print(f"wrote {path}")
+    return 0
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     from .validate import run_validation  # (start-up time: see the imports above)
 
@@ -296,6 +312,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retry-failed", action="store_true", help="run the events recorded as failed again")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display, print nothing on success")
     p.set_defaults(func=_cmd_ensemble)
+    p = sub.add_parser("glass", help="relax a periodic glass of equal-mass particles (cached on "
+                       "disk; docs/initial_conditions.md), print its quality, write its positions")
+    p.add_argument("dimension", type=int, help="1, 2 or 3")
+    p.add_argument("n", type=int, nargs="+", help="particles per side, or one count per axis")
+    p.add_argument("--box", type=float, nargs="+", default=[1.0],
+                   help="box side, or one length per axis (default 1)")
+    p.add_argument("--kernel", default="M4", help="M4 (default), M6, WC2, WC4, WC6 (3-D: not M4)")
+    p.add_argument("--eta", type=float, help="smoothing-length parameter (default: the kernel's)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the start positions (default 1)")
+    p.add_argument("--objective", choices=OBJECTIVES, default="pressure",
+                   help="pressure (default: at rest) or density (smallest density error)")
+    p.add_argument("--tolerance", type=float, help="rms force [c^2/s] (pressure, default 1e-5) "
+                   "or rms density error (density, default 1e-3) to stop at")
+    p.add_argument("--start", choices=STARTS, default="lattice",
+                   help="jittered lattice (default) or uniform random start")
+    p.add_argument("--max-iterations", type=int, default=20000, help="steps at most (default 20000)")
+    p.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
+    p.add_argument("--out", metavar="FILE", help="write the positions: .npy, .npz (with the "
+                   "report), .txt or .csv")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_glass)
     p = sub.add_parser("config", help="print the commented default configuration file of a problem")
     p.add_argument("problem", nargs="?", help="problem name (default: the default problem)")
     p.add_argument("-o", "--output", help="write to this file instead of standard output")
