@@ -52,6 +52,7 @@ from . import config, problems, runner
 from ._version import __version__
 from .engine.threads import set_threads
 from .errors import ConfigError, VarsphError, unknown_name
+from .io import atomic_path, jsonable
 from .physics.cooper_frye import HADRONS
 from .plotting import plot_state
 from .problems._base import coerce
@@ -353,12 +354,8 @@ def _publish(partial: Path, final: Path) -> None:
 
 
 def _write_json(path: Path, doc: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh, indent=1, default=str)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(doc, fh, indent=1, default=jsonable)
 
 
 def run_event(name: str, cfg_doc: dict[str, dict[str, Any]], digest: str, root: str | Path,
@@ -467,15 +464,12 @@ def write_summary(out: str | Path, rows: Sequence[Mapping[str, Any]],
     out = Path(out)
     cols = _columns(rows, events)
     csv_path, h5_path = out / "summary.csv", out / "summary.h5"
-    tmp = csv_path.with_name(f".summary.csv.tmp{os.getpid()}")
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+    with atomic_path(csv_path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in cols})
-    os.replace(tmp, csv_path)
-    tmp = h5_path.with_name(f".summary.h5.tmp{os.getpid()}")
-    with h5py.File(tmp, "w") as f:
+    with atomic_path(h5_path) as tmp, h5py.File(tmp, "w") as f:
         g = f.create_group("summary")
         g.attrs["varsph_version"] = __version__
         g.attrs["columns"] = cols
@@ -490,7 +484,6 @@ def write_summary(out: str | Path, rows: Sequence[Mapping[str, Any]],
             else:
                 g.create_dataset(c, data=["" if v is None else str(v) for v in vals],
                                  dtype=h5py.string_dtype())
-    os.replace(tmp, h5_path)
     return csv_path, h5_path
 
 

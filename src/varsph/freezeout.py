@@ -27,7 +27,6 @@ coordinates as they are: for open transverse boundaries (every heavy-ion problem
 from __future__ import annotations
 
 import json
-import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
@@ -39,6 +38,7 @@ import numpy as np
 from ._version import __version__
 from .errors import ConfigError, ConvergenceError, StateError
 from .exact import gubser_freezeout, gubser_freezeout_edge, gubser_freezeout_surface
+from .io import atomic_path, jsonable
 from .physics.cooper_frye import PI_PLUS, Hadron, boltzmann_spectrum, harmonics
 from .physics.eos import HBARC
 from .physics.switching import (
@@ -213,27 +213,19 @@ class Surface:
             a = getattr(self, name)
             if not np.all(np.isfinite(a)):
                 raise StateError(f"refusing to write {path}: non-finite {name}")
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        try:
-            with h5py.File(tmp, "w") as f:
-                g = f.create_group("Surface")
-                for name in self._ARRAYS + ("pi", "Pi"):
-                    a = getattr(self, name)
-                    if a is not None:
-                        g.create_dataset(name, data=np.asarray(a))
-                g.attrs["T_sw_GeV"] = float(self.T_sw_GeV)
-                g.attrs["late"] = int(bool(self.late))
-                g.attrs["tau0"] = float(self.tau0)
-                g.attrs["complete"] = int(bool(self.complete))
-                g.attrs["units"] = json.dumps(_UNITS)
-                g.attrs["extra"] = json.dumps(self.extra, default=_jsonable)
-                g.attrs["varsph_version"] = __version__
-            with open(tmp, "rb+") as fh:  # on disk before the rename makes it visible
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+            g = f.create_group("Surface")
+            for name in self._ARRAYS + ("pi", "Pi"):
+                a = getattr(self, name)
+                if a is not None:
+                    g.create_dataset(name, data=np.asarray(a))
+            g.attrs["T_sw_GeV"] = float(self.T_sw_GeV)
+            g.attrs["late"] = int(bool(self.late))
+            g.attrs["tau0"] = float(self.tau0)
+            g.attrs["complete"] = int(bool(self.complete))
+            g.attrs["units"] = json.dumps(_UNITS)
+            g.attrs["extra"] = json.dumps(self.extra, default=jsonable)
+            g.attrs["varsph_version"] = __version__
         return path
 
     @classmethod
@@ -255,14 +247,6 @@ class Surface:
             return cls(**kw, T_sw_GeV=float(g.attrs["T_sw_GeV"]), late=bool(g.attrs["late"]),
                        tau0=float(g.attrs["tau0"]), complete=bool(g.attrs["complete"]),
                        extra=json.loads(g.attrs["extra"]))
-
-
-def _jsonable(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
 
 
 @dataclass

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -29,6 +31,23 @@ def _pad3(a: np.ndarray) -> np.ndarray:
     out = np.zeros((a.shape[0], 3))
     out[:, : a.shape[1]] = a
     return out
+
+
+@contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` to write to; when the block ends without an error the
+    file is synced to disk and renamed to ``path`` (readers see the old file or the whole new
+    one, never a part), otherwise it is removed."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:  # on disk before the rename makes it visible
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def write_snapshot(path: str | Path, sim: Simulation, restart: dict[str, Any] | None = None) -> Path:
@@ -53,54 +72,46 @@ def write_snapshot(path: str | Path, sim: Simulation, restart: dict[str, Any] | 
     span = sim.domain.upper - sim.domain.lower
     box[:d] = np.where(np.isfinite(span), span, 0.0)
     n = sim.state_size
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        with h5py.File(tmp, "w") as f:
-            h = f.create_group("Header")
-            h.attrs["Time"] = float(s.time)
-            h.attrs["Step"] = int(s.step)
-            h.attrs["Dimension"] = d
-            # GADGET readers (yt's among them) take BoxSize as one number: the side of a cube
-            # [0, BoxSize]^3; the per-axis lengths are in BoxLength.
-            h.attrs["BoxSize"] = float(box.max())
-            h.attrs["BoxLength"] = box
-            h.attrs["BoxLower"] = np.where(np.isfinite(sim.domain.lower), sim.domain.lower, 0.0)
-            h.attrs["Periodic"] = sim.domain.periodic.astype(np.int8)
-            h.attrs["NumPart_ThisFile"] = np.array([n, 0, 0, 0, 0, 0], dtype=np.int64)
-            h.attrs["NumPart_Total"] = np.array([n, 0, 0, 0, 0, 0], dtype=np.uint64)
-            h.attrs["NumPart_Total_HighWord"] = np.zeros(6, dtype=np.uint64)
-            h.attrs["MassTable"] = np.zeros(6)
-            h.attrs["NumFilesPerSnapshot"] = 1
-            h.attrs["Redshift"] = 0.0
-            h.attrs["Flag_Entropy_ICs"] = 0
-            h.attrs["Flag_DoublePrecision"] = 1
-            for flag in ("Flag_Sfr", "Flag_Cooling", "Flag_StellarAge", "Flag_Metals", "Flag_Feedback"):
-                h.attrs[flag] = 0
-            h.attrs["Omega0"] = 0.0  # not cosmological
-            h.attrs["OmegaLambda"] = 0.0
-            h.attrs["HubbleParam"] = 1.0
-            h.attrs["Code"] = np.bytes_(b"varsph")  # yt decodes it as bytes
-            g = f.create_group("PartType0")
-            for name, arr in fields.items():
-                g.create_dataset(name, data=np.asarray(arr, dtype=np.float64))
-            g.create_dataset("ParticleIDs", data=sim.ids.astype(np.int64))
-            p = f.create_group("Parameters")
-            cfg = sim.config()
-            p.attrs["config"] = json.dumps(cfg, default=_jsonable)
-            p.attrs["varsph_version"] = cfg["varsph_version"]
-            if restart is not None:
-                rg = f.create_group("Restart")
-                for name, arr in sim.restart_arrays(restart["smoothing_length"]).items():
-                    if arr is not None:
-                        rg.create_dataset(name, data=np.asarray(arr))
-                rg.attrs["run"] = json.dumps(restart.get("run", {}), default=_jsonable)
-                rg.attrs["log_reference"] = json.dumps(restart.get("log_reference"), default=_jsonable)
-        with open(tmp, "rb+") as fh:  # on disk before the rename makes it visible
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        h = f.create_group("Header")
+        h.attrs["Time"] = float(s.time)
+        h.attrs["Step"] = int(s.step)
+        h.attrs["Dimension"] = d
+        # GADGET readers (yt's among them) take BoxSize as one number: the side of a cube
+        # [0, BoxSize]^3; the per-axis lengths are in BoxLength.
+        h.attrs["BoxSize"] = float(box.max())
+        h.attrs["BoxLength"] = box
+        h.attrs["BoxLower"] = np.where(np.isfinite(sim.domain.lower), sim.domain.lower, 0.0)
+        h.attrs["Periodic"] = sim.domain.periodic.astype(np.int8)
+        h.attrs["NumPart_ThisFile"] = np.array([n, 0, 0, 0, 0, 0], dtype=np.int64)
+        h.attrs["NumPart_Total"] = np.array([n, 0, 0, 0, 0, 0], dtype=np.uint64)
+        h.attrs["NumPart_Total_HighWord"] = np.zeros(6, dtype=np.uint64)
+        h.attrs["MassTable"] = np.zeros(6)
+        h.attrs["NumFilesPerSnapshot"] = 1
+        h.attrs["Redshift"] = 0.0
+        h.attrs["Flag_Entropy_ICs"] = 0
+        h.attrs["Flag_DoublePrecision"] = 1
+        for flag in ("Flag_Sfr", "Flag_Cooling", "Flag_StellarAge", "Flag_Metals", "Flag_Feedback"):
+            h.attrs[flag] = 0
+        h.attrs["Omega0"] = 0.0  # not cosmological
+        h.attrs["OmegaLambda"] = 0.0
+        h.attrs["HubbleParam"] = 1.0
+        h.attrs["Code"] = np.bytes_(b"varsph")  # yt decodes it as bytes
+        g = f.create_group("PartType0")
+        for name, arr in fields.items():
+            g.create_dataset(name, data=np.asarray(arr, dtype=np.float64))
+        g.create_dataset("ParticleIDs", data=sim.ids.astype(np.int64))
+        p = f.create_group("Parameters")
+        cfg = sim.config()
+        p.attrs["config"] = json.dumps(cfg, default=jsonable)
+        p.attrs["varsph_version"] = cfg["varsph_version"]
+        if restart is not None:
+            rg = f.create_group("Restart")
+            for name, arr in sim.restart_arrays(restart["smoothing_length"]).items():
+                if arr is not None:
+                    rg.create_dataset(name, data=np.asarray(arr))
+            rg.attrs["run"] = json.dumps(restart.get("run", {}), default=jsonable)
+            rg.attrs["log_reference"] = json.dumps(restart.get("log_reference"), default=jsonable)
     return path
 
 
@@ -135,7 +146,9 @@ def read_restart(path: str | Path) -> dict[str, Any]:
                 "run": json.loads(rg.attrs["run"]), "log_reference": json.loads(rg.attrs["log_reference"])}
 
 
-def _jsonable(o: Any) -> Any:
+def jsonable(o: Any) -> Any:
+    """``json.dumps(..., default=jsonable)``: numpy scalars and arrays as Python numbers and
+    lists, anything else as its ``str``."""
     if isinstance(o, np.ndarray):
         return o.tolist()
     if isinstance(o, np.generic):
