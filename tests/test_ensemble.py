@@ -160,7 +160,9 @@ def _same_run(a: Path, b: Path) -> None:
             fa.visititems(lambda k, o, found=keys: found.append(k) if isinstance(o, h5py.Dataset) else None)
             assert keys
             for k in keys:
-                assert np.array_equal(fa[k][()], fb[k][()]), f"{name}:{k}"
+                va, vb = fa[k][()], fb[k][()]
+                nan = np.issubdtype(np.asarray(va).dtype, np.floating)  # (held: NaN rows)
+                assert np.array_equal(va, vb, equal_nan=nan), f"{name}:{k}"
     assert (a / "diagnostics.csv").read_text() == (b / "diagnostics.csv").read_text()
 
 

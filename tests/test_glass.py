@@ -258,19 +258,31 @@ def test_problems_build_on_glasses():
     assert np.median(rho[far]) == pytest.approx(1.0, rel=0.02)
 
 
-def test_shock_tube_slab_on_two_glasses():
+@pytest.mark.parametrize("boundary", ["mirrored", "open"])
+def test_shock_tube_slab_on_two_glasses(boundary):
     """2-D Sod slab on glasses: equal masses, both states at their densities (to 1 %), the
-    spacings in the ratio (rho_left / rho_right)^(1/2)."""
+    spacings in the ratio (rho_left / rho_right)^(1/2); the mirrored tube's image likewise, the
+    open tube's held zones continue the glasses (periodic) at the same densities where the
+    fluid sees them (within a support radius of the tube's ends)."""
     sim = varsph.problems.get("shock_tube").build(dimension=2, n_left=40, layers=8,
-                                                  lattice="glass")
+                                                  lattice="glass", boundary=boundary)
     x = sim.state.positions[:, 0]
     rho = sim.rates().density
-    for lo, hi, exact in ((0.05, 0.4, 1.0), (0.6, 0.95, 0.125), (1.05, 1.4, 0.125),
-                          (1.6, 1.95, 1.0)):
+    ranges = [(0.05, 0.4, 1.0), (0.6, 0.95, 0.125)]
+    if boundary == "mirrored":
+        ranges += [(1.05, 1.4, 0.125), (1.6, 1.95, 1.0)]
+        n_left = np.count_nonzero((x < 0.5) | (x >= 1.5))
+    else:
+        held = sim.state.held()
+        assert held is not None and np.array_equal(held, (x < 0.0) | (x >= 1.0))
+        H = sim.rates().smoothing_length
+        ranges += [(-H[x < 0].mean(), 0.0, 1.0), (1.0, 1.0 + H[x >= 1].mean(), 0.125)]
+        n_left = np.count_nonzero((x >= 0.0) & (x < 0.5))
+    for lo, hi, exact in ranges:
         sel = (x > lo) & (x < hi)
         assert abs(np.mean(rho[sel]) / exact - 1.0) <= 0.01  # (count rounding: 0.4 %)
-    n_left = np.count_nonzero((x < 0.5) | (x >= 1.5))
-    n_right = sim.state.n - n_left
+    tube = (x >= 0.0) & (x < 1.0) if boundary == "open" else np.ones(x.size, dtype=bool)
+    n_right = np.count_nonzero(tube) - n_left
     assert n_left / n_right == pytest.approx(8.0, rel=0.02)
 
 

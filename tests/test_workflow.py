@@ -148,8 +148,10 @@ def test_fuzz_build_only_raises_varsph_errors(key, value):
 @pytest.mark.parametrize("rho_left", [5.757679379753722e-231, 1e-6, 1e300])
 def test_shock_tube_refuses_a_density_ratio_that_asks_for_too_many_particles(dimension, rho_left):
     """An extreme density ratio (a fuzzed example) is a ConfigError before any array is made,
-    not numpy's size error or a memory error."""
-    cfg = config.resolve(overrides={"rho_left": rho_left, "n_left": 40, "dimension": dimension})
+    not numpy's size error or a memory error. (The mirrored tube: its count of rho_left = 1e-6
+    in 1-D, twice the open tube's 5e6, is over the limit of 1e7.)"""
+    cfg = config.resolve(overrides={"rho_left": rho_left, "n_left": 40, "dimension": dimension,
+                                    "boundary": "mirrored"})
     with pytest.raises(ConfigError, match="particles"):
         problems.get("shock_tube").build(**cfg.params)
 
@@ -287,7 +289,7 @@ def test_snapshot_refuses_non_finite_data(tmp_path):
 
 _WRITER = """
 import sys, varsph
-sim = varsph.problems.get("shock_tube").build(n_left=20000)
+sim = varsph.problems.get("shock_tube").build(n_left=20000, boundary="mirrored")
 varsph.io.write_snapshot(sys.argv[1], sim)
 print("ready", flush=True)
 while True:

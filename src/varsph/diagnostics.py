@@ -191,13 +191,15 @@ class Monitor:
             out["angular_momentum"] = drift(now["angular_momentum"], ref["angular_momentum"], L_scale)
         return out
 
-    def check(self, ref: dict, now: dict, periodic: bool, time: float, step: int) -> None:
-        """Raise :class:`ConservationError` if a drift exceeds its threshold."""
+    def check(self, ref: dict, now: dict, periodic: bool, time: float, step: int,
+              hint: str = "") -> None:
+        """Raise :class:`ConservationError` if a drift exceeds its threshold (``hint``: what
+        the run may want to know about why, appended to the message)."""
         for name, value in self.drifts(ref, now, periodic).items():
             limit = getattr(self, name)
             if not value <= limit:  # also catches NaN
                 raise ConservationError(
                     f"{name.replace('_', ' ')} drift {value:.3e} exceeds monitor.{name}={limit:.1e} "
-                    f"at t={time:.6g} (step {step}); the run was stopped. Raise the threshold or "
-                    "set monitor.enabled=false to run on"
+                    f"at t={time:.6g} (step {step}){hint}; the run was stopped. Raise the "
+                    "threshold or set monitor.enabled=false to run on"
                 )

@@ -12,7 +12,7 @@ import numpy as np
 from .engine.evaluation import evaluate
 from .engine.geometry import Domain
 from .errors import ConfigError, ConvergenceError, StateError
-from .state import State
+from .state import State, held_drift, hold
 
 if TYPE_CHECKING:  # pragma: no cover
     from .formulations.relativistic import RelativisticFormulation, SRRates
@@ -65,6 +65,28 @@ def check_thermal(form: Any, state: State, values: np.ndarray, what: str = "") -
         i = int(np.flatnonzero(bad)[0])
         raise StateError(f"particle {i}: {what}{form.thermal_name} became {values[i]!r} "
                          f"at t={state.time:.6g}; the time step may be too large")
+
+
+def absorb(form: Any, state: State, rates: Any, held: np.ndarray | None, h: float,
+           dmomenta: np.ndarray, dthermal: np.ndarray | None = None) -> None:
+    """Add to :attr:`State.boundary_momentum` and :attr:`State.boundary_energy` what the held
+    particles absorb from a kick of ``h`` times the rates ``dmomenta`` (``(N, d)``) and
+    ``dthermal`` (``(N,)``) that they are not advanced by (the rates of ``rates``; the energy
+    by :meth:`~varsph.engine.evaluation.Formulation.energy_gradient`). The pair terms are
+    antisymmetric, so what the fluid gains from them is what the held particles would have:
+    total momentum plus the absorbed one is conserved to rounding."""
+    if held is None:
+        return
+    amt = state.amounts[held]
+    J = h * np.sum(amt[:, None] * dmomenta[held], axis=0)
+    state.boundary_momentum = J if state.boundary_momentum is None else state.boundary_momentum + J
+    dp_e, dth_e = form.energy_gradient(state, rates)
+    e = 0.0
+    if dp_e is not None:
+        e += float(np.sum(amt * np.einsum("ij,ij->i", dp_e[held], dmomenta[held])))
+    if dth_e is not None and dthermal is not None:
+        e += float(np.sum(amt * dth_e[held] * dthermal[held]))
+    state.boundary_energy = state.boundary_energy + h * e
 
 
 class Leapfrog:
@@ -165,39 +187,47 @@ class Leapfrog:
                                       * np.exp(dt * div_v / domain.dimension))
 
     def _symplectic(self, form: Any, domain: Domain, state: State, dt: float) -> None:
+        held = state.held()
         r0 = self.step_rates(form, domain, state)
-        state.momenta = state.momenta + 0.5 * dt * r0.acceleration
-        self._drift(form, domain, state, dt, state.momenta, r0.div_v)
+        absorb(form, state, r0, held, 0.5 * dt, r0.acceleration)
+        state.momenta = state.momenta + 0.5 * dt * hold(r0.acceleration, held)
+        self._drift(form, domain, state, dt, held_drift(state.momenta, state, held), r0.div_v)
         del r0
         self._set(state, None)
         r1 = evaluate(form, domain, state, state.time)
-        state.momenta = state.momenta + 0.5 * dt * r1.acceleration
+        absorb(form, state, r1, held, 0.5 * dt, r1.acceleration)
+        state.momenta = state.momenta + 0.5 * dt * hold(r1.acceleration, held)
         # The accelerations depend on positions only and stay valid for the next step.
         self._set(state, r1, "stale_momenta")
 
     def _predictor(self, form: Any, domain: Domain, state: State, dt: float) -> None:
         diss = form.dissipation
+        held = state.held()  # (no rate acts on a held particle: State.held_velocity)
         r0 = self.step_rates(form, domain, state)
-        v_half = state.momenta + 0.5 * dt * r0.acceleration
-        v_pred = state.momenta + dt * r0.acceleration
-        th_half = state.thermal + 0.5 * dt * r0.dthermal_dt
-        th_pred = state.thermal + dt * r0.dthermal_dt
+        absorb(form, state, r0, held, 0.5 * dt, r0.acceleration, r0.dthermal_dt)
+        acc0, dth0 = hold(r0.acceleration, held), hold(r0.dthermal_dt, held)
+        v_half = state.momenta + 0.5 * dt * acc0
+        v_pred = state.momenta + dt * acc0
+        th_half = state.thermal + 0.5 * dt * dth0
+        th_pred = state.thermal + dt * dth0
         a_half = a_pred = None
         if diss is not None:
-            a_half = state.alpha + 0.5 * dt * r0.dalpha_dt
-            a_pred = diss.clip(state.alpha + dt * r0.dalpha_dt)
+            da0 = hold(r0.dalpha_dt, held)
+            a_half = state.alpha + 0.5 * dt * da0
+            a_pred = diss.clip(state.alpha + dt * da0)
         check_thermal(form, state, th_pred, "predicted ")
-        self._drift(form, domain, state, dt, v_half, r0.div_v)
+        self._drift(form, domain, state, dt, held_drift(v_half, state, held), r0.div_v)
         del r0  # (used up: free its arrays before the evaluation)
         self._set(state, None)
         predicted = replace(state, momenta=v_pred, thermal=th_pred,
                             alpha=state.alpha if a_pred is None else a_pred)
         r1 = evaluate(form, domain, predicted, state.time)
         del predicted
-        state.momenta = v_half + 0.5 * dt * r1.acceleration
-        state.thermal = th_half + 0.5 * dt * r1.dthermal_dt
+        absorb(form, state, r1, held, 0.5 * dt, r1.acceleration, r1.dthermal_dt)
+        state.momenta = v_half + 0.5 * dt * hold(r1.acceleration, held)
+        state.thermal = th_half + 0.5 * dt * hold(r1.dthermal_dt, held)
         if diss is not None:
-            state.alpha = diss.clip(a_half + 0.5 * dt * r1.dalpha_dt)
+            state.alpha = diss.clip(a_half + 0.5 * dt * hold(r1.dalpha_dt, held))
         check_thermal(form, state, state.thermal)
         self._set(state, r1, "predicted")
 
@@ -356,6 +386,7 @@ class SRLeapfrog(_SRCarry):
             raise ConfigError("SRLeapfrog integrates ideal flow in the entropy form; with "
                               "dissipation use SRHeun (see sr_integrator)")
         r0, S0, nu, K = state.positions, state.momenta, state.amounts, state.thermal
+        held = state.held()  # (no rate acts on a held particle: State.held_velocity)
         t0 = state.time if t is None else float(t)
         t1 = t0 + dt
         c = self._cache
@@ -374,16 +405,22 @@ class SRLeapfrog(_SRCarry):
         # kick: S' = S^n + dt/2 Sdot(r^n, S')
         S_scale = float(np.max(np.abs(S0)))
 
+        kicked = [None]  # (the rates of the last kick iterate: they made S')
+
         def kick(S1):
             r = form.evaluate(domain, r0, S1, nu, K, sm0.H, x=x, smoothing=sm0, guess=last[0],
                               t=t0)
             last[0] = r.primitives.U if self.warm else None
-            return S0 + h * r.dS_dt
+            kicked[0] = r
+            return S0 + h * hold(r.dS_dt, held)
 
-        S1, it_k = self._fixed_point(kick, S0 + h * Sdot, S_scale, "kick")
+        S1, it_k = self._fixed_point(kick, S0 + h * hold(Sdot, held), S_scale, "kick")
+        absorb(form, state, kicked[0], held, h, kicked[0].dS_dt)
+        kicked[0] = None
         # drift: r^{n+1} = r^n + dt/2 [v(r^n, S') + v(r^{n+1}, S')]
         v0, _, prim = form.velocity(domain, r0, S1, nu, K, sm0.H, x=x, smoothing=sm0,
                                     guess=last[0], t=t0)
+        v0 = held_drift(v0, state, held)
         power0 = form.hamiltonian_rate(nu, prim, t0)
         last[0] = prim.U if self.warm else None
         H1 = [sm0.H]
@@ -398,7 +435,7 @@ class SRLeapfrog(_SRCarry):
             H1[0] = sm1.H
             if self.warm:
                 last[0], near[0] = prim.U, sm1
-            return r0 + h * (v0 + v1)
+            return r0 + h * (v0 + held_drift(v1, state, held))
 
         r1, it_d = self._fixed_point(drift, r0 + dt * v0, r_scale, "drift")
         domain.wrap(r1)
@@ -408,7 +445,8 @@ class SRLeapfrog(_SRCarry):
         if power0 != 0.0 or rates.power != 0.0:  # (SPEC_MILNE §6: W^{n+1} = W^n - h [...])
             state.work = state.work - h * (power0 + rates.power)
         state.positions = r1
-        state.momenta = S1 + h * rates.dS_dt
+        absorb(form, state, rates, held, h, rates.dS_dt)
+        state.momenta = S1 + h * hold(rates.dS_dt, held)
         state.smoothing_length = rates.smoothing_length
         state.time += dt
         state.step += 1
@@ -491,33 +529,38 @@ class SRHeun(_SRCarry):
         evolve = form.thermal == "energy"  # (the entropy form's K, or None, stays)
         r0, S0, th0, a0, nu = state.positions, state.momenta, state.thermal, state.alpha, state.amounts
         K0 = state.entropy
+        held = state.held()  # (no rate acts on a held particle: State.held_velocity)
         t0 = state.time if t is None else float(t)
         t1 = t0 + dt
         k1 = self._cached(state) if t0 == state.time else None
         if k1 is None:
             k1 = form.evaluate(domain, r0, S0, nu, th0, state.smoothing_length, alpha=a0,
                                entropy=K0, t=t0)
+        f1 = _held_rates(k1, state, held)
         # predictor: y* = y^n + dt f(y^n)
-        r1 = r0 + dt * k1.v
+        r1 = r0 + dt * f1["v"]
         domain.wrap(r1)
-        S1 = S0 + dt * k1.dS_dt
-        th1 = th0 + dt * k1.dthermal_dt if evolve else th0
-        a1 = None if diss is None else diss.clip(a0 + dt * k1.dalpha_dt)
-        K1 = None if K0 is None else K0 + dt * k1.dentropy_dt
+        S1 = S0 + dt * f1["dS_dt"]
+        th1 = th0 + dt * f1["dthermal_dt"] if evolve else th0
+        a1 = None if diss is None else diss.clip(a0 + dt * f1["dalpha_dt"])
+        K1 = None if K0 is None else K0 + dt * f1["dentropy_dt"]
         k2 = form.evaluate(domain, r1, S1, nu, th1, k1.smoothing_length, alpha=a1, entropy=K1,
                            t=t1)
+        f2 = _held_rates(k2, state, held)
+        for k in (k1, k2):
+            absorb(form, state, k, held, 0.5 * dt, k.dS_dt, k.dthermal_dt if evolve else None)
         # corrector: y^{n+1} = y^n + dt/2 [f(y^n) + f(y*)]
         h = 0.5 * dt
-        r2 = r0 + h * (k1.v + k2.v)
+        r2 = r0 + h * (f1["v"] + f2["v"])
         domain.wrap(r2)
         state.positions = r2
-        state.momenta = S0 + h * (k1.dS_dt + k2.dS_dt)
+        state.momenta = S0 + h * (f1["dS_dt"] + f2["dS_dt"])
         if evolve:
-            state.thermal = th0 + h * (k1.dthermal_dt + k2.dthermal_dt)
+            state.thermal = th0 + h * (f1["dthermal_dt"] + f2["dthermal_dt"])
         if diss is not None:
-            state.alpha = diss.clip(a0 + h * (k1.dalpha_dt + k2.dalpha_dt))
+            state.alpha = diss.clip(a0 + h * (f1["dalpha_dt"] + f2["dalpha_dt"]))
         if K0 is not None:
-            state.entropy = K0 + h * (k1.dentropy_dt + k2.dentropy_dt)
+            state.entropy = K0 + h * (f1["dentropy_dt"] + f2["dentropy_dt"])
         if k1.power != 0.0 or k2.power != 0.0:  # (the work integral, as the stages' dH/dt)
             state.work = state.work - h * (k1.power + k2.power)
         state.time += dt
@@ -528,6 +571,14 @@ class SRHeun(_SRCarry):
         state.smoothing_length = rates.smoothing_length
         self._cache = (self._key(state), rates)
         return self._stepped(rates)
+
+
+def _held_rates(rates: SRRates, state: State, held: np.ndarray | None) -> dict[str, Any]:
+    """The stage rates :class:`SRHeun` advances the state by: those of ``rates``, with the held
+    particles' zero and their drift at their held velocity (:attr:`State.held_velocity`)."""
+    return {"v": held_drift(rates.v, state, held), "dS_dt": hold(rates.dS_dt, held),
+            "dthermal_dt": hold(rates.dthermal_dt, held), "dalpha_dt": hold(rates.dalpha_dt, held),
+            "dentropy_dt": hold(rates.dentropy_dt, held)}
 
 
 INTEGRATORS: dict[str, type] = {"leapfrog": Leapfrog, "sr_leapfrog": SRLeapfrog, "sr_heun": SRHeun}

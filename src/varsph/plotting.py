@@ -195,9 +195,16 @@ def _plot_frame(frame: _Frame, path: str | Path, fields: list[str] | None, title
         x = frame.positions[:, 0]
         order = np.argsort(x)
         exact = _exact_1d(frame, x[order])
+        held = frame.fields.get("Held")
+        held = None if held is None else np.asarray(held)[order] > 0.5
         for ax, name in zip(axes.ravel(), fields, strict=False):
-            val = frame.field(name)
-            ax.plot(x[order], val[order], ".", ms=2, label="varsph")
+            val = frame.field(name)[order]
+            if held is None:
+                ax.plot(x[order], val, ".", ms=2, label="varsph")
+            else:  # (the open ends' held particles, which keep the far-field states, in grey)
+                ax.plot(x[order][~held], val[~held], ".", ms=2, label="varsph")
+                ax.plot(x[order][held], val[held], ".", ms=2, color="0.6",
+                        label="held (open ends)")
             if exact is not None and name in exact:
                 ax.plot(x[order], exact[name], "k-", lw=0.8, label="exact")
             ax.set_ylabel(name.replace("_", " "))

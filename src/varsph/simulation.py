@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ._version import __version__
+from .boundaries import OpenBoundary
 from .diagnostics import DiagnosticsLog, Monitor
 from .engine.evaluation import Formulation, formulation_from_dict
 from .engine.geometry import Domain, geometry_from_dict
@@ -154,7 +155,8 @@ class Simulation:
 
     def __init__(self, domain: Domain, formulation: Formulation, state: State, *,
                  integrator: Integrator | None = None, courant: float = 0.3,
-                 dt: float | None = None, parameters: dict[str, Any] | None = None) -> None:
+                 dt: float | None = None, parameters: dict[str, Any] | None = None,
+                 boundary: OpenBoundary | None = None) -> None:
         self.domain = domain
         self.formulation = formulation
         if state.ids is None:
@@ -170,6 +172,9 @@ class Simulation:
         self.dt = None if dt is None else float(dt)
         self.integrator: Integrator = formulation.integrator() if integrator is None else integrator
         self.parameters: dict[str, Any] = dict(parameters or {})
+        self.boundary = boundary
+        """Where the fluid is when some particles are held (:mod:`varsph.boundaries`): held
+        particles that enter it are released after each step; ``None``: none are."""
         self.log = DiagnosticsLog(domain.dimension)
         self.run_config: dict[str, Any] | None = None
         """The resolved configuration file contents, when built from one (stored in snapshots)."""
@@ -456,6 +461,8 @@ class Simulation:
             self.integrator.init(self.formulation, self.domain, self.state, self.state.time)
             raise
         del saved  # (the step succeeded; the reordering below writes into the state's arrays)
+        if self.boundary is not None:  # (inflow: held particles that entered the fluid)
+            self.boundary.release(self.state)
         if self.keep_cell_order:
             self._reorder()
         return float(dt)
@@ -469,23 +476,55 @@ class Simulation:
     def state_size(self) -> int:
         return self.state.n
 
+    def hold(self, held: np.ndarray, velocities: np.ndarray,
+             boundary: OpenBoundary | None = None) -> None:
+        """Hold the particles of the ``(N,)`` bool mask ``held`` (:attr:`State.held_velocity`):
+        from now on they move at ``velocities`` (``(N, d)``, their rows read) and keep their
+        momenta and thermal state; ``boundary`` (:class:`~varsph.boundaries.OpenBoundary`)
+        releases those that enter the fluid's interval. Their momenta should be those of
+        ``velocities`` (the far-field state they hold)."""
+        s = self.state
+        mask = np.asarray(held, dtype=bool)
+        v = _as_array("velocities", velocities, (s.n, self.domain.dimension))
+        if mask.shape != (s.n,):
+            raise ConfigError(f"held must have shape ({s.n},), got {mask.shape}")
+        if not np.isfinite(v[mask]).all():
+            raise ConfigError("the velocities of held particles must be finite")
+        hv = np.full((s.n, self.domain.dimension), np.nan)
+        hv[mask] = v[mask]
+        s.held_velocity = hv
+        self.boundary = boundary
+        self.invalidate()
+
     def snapshot_fields(self) -> dict[str, np.ndarray]:
-        """Per-particle arrays a snapshot stores (``PartType0``), by GADGET/SWIFT name."""
-        return self.formulation.snapshot_fields(self.state, self.rates())
+        """Per-particle arrays a snapshot stores (``PartType0``), by GADGET/SWIFT name
+        (``Held``: 1 for a held particle, when some are)."""
+        fields = self.formulation.snapshot_fields(self.state, self.rates())
+        if self.state.held_velocity is not None:
+            fields["Held"] = np.isfinite(self.state.held_velocity[:, 0]).astype(np.float64)
+        return fields
 
     def restart_arrays(self, smoothing_guess: np.ndarray) -> dict[str, np.ndarray | None]:
         """Arrays of group ``Restart``: with ``PartType0`` they determine the continuation."""
         s = self.state
         return {"SmoothingLength": smoothing_guess, "Momenta": s.momenta, "Thermal": s.thermal,
-                "Alpha": s.alpha, "Entropy": s.entropy,
+                "Alpha": s.alpha, "Entropy": s.entropy, "HeldVelocity": s.held_velocity,
+                "BoundaryMomentum": s.boundary_momentum,
+                "BoundaryEnergy": None if s.boundary_momentum is None
+                else np.array([s.boundary_energy]),
                 "Work": None if s.work == 0.0 else np.array([s.work])}
 
     def diagnostics(self) -> dict[str, Any]:
         """Totals of the current state (see :func:`varsph.diagnostics.totals`; the formulation
         says what they are)."""
         with threads_for(self.state.n):
-            return self.formulation.diagnostics(self.domain, self.state, self._step_rates(),
-                                                self.integrator.matches(), self.rates)
+            out = self.formulation.diagnostics(self.domain, self.state, self._step_rates(),
+                                               self.integrator.matches(), self.rates)
+        s = self.state
+        if s.boundary_momentum is not None:  # (what held particles absorbed: State)
+            out["momentum"] = out["momentum"] + s.boundary_momentum
+            out["total"] = out["total"] + s.boundary_energy
+        return out
 
     def run(
         self,
@@ -612,7 +651,8 @@ class Simulation:
                     if check:
                         try:
                             mon.check(self.log.reference, row_totals, bool(self.domain.periodic.any()),
-                                      self.state.time, self.state.step)
+                                      self.state.time, self.state.step,
+                                      hint=_HELD_HINT if self.state.held() is not None else "")
                         except ConservationError as e:
                             if out is not None:
                                 self.log.write(out / "diagnostics.csv")
@@ -746,12 +786,17 @@ class Simulation:
                       smoothing_length=rs["SmoothingLength"], ids=g["ParticleIDs"],
                       time=data["time"], step=data["step"], alpha=rs.get("Alpha"),
                       entropy=None if "Entropy" not in rs else np.ascontiguousarray(rs["Entropy"]),
+                      held_velocity=rs.get("HeldVelocity"),
+                      boundary_momentum=rs.get("BoundaryMomentum"),
+                      boundary_energy=float(rs["BoundaryEnergy"][0]) if "BoundaryEnergy" in rs
+                      else 0.0,
                       work=float(rs["Work"][0]) if "Work" in rs else 0.0)
         integ = cfg["integrator"]
         kind = INTEGRATORS.get(integ.get("name", ""))
         sim = cls(domain, form, state,
                   integrator=None if kind is None else kind(**integ.get("settings", {})),
-                  courant=integ["courant"], dt=integ["dt"], parameters=cfg.get("parameters"))
+                  courant=integ["courant"], dt=integ["dt"], parameters=cfg.get("parameters"),
+                  boundary=OpenBoundary.from_dict(cfg.get("boundary")))
         sim.run_config = cfg.get("run_config")
         sim.notes = dict(cfg.get("notes") or {})
         sim._resume = data["run"]
@@ -783,9 +828,15 @@ class Simulation:
             "integrator": {"name": self.integrator.name, "courant": self.courant, "dt": self.dt,
                            "settings": self.integrator.settings()},
             "parameters": self.parameters,
+            "boundary": None if self.boundary is None else self.boundary.to_dict(),
             "run_config": self.run_config,
             "notes": self.notes,
         }
+
+
+_HELD_HINT = ("; some particles are held (open boundaries: the totals include what they absorbed, "
+              "State.boundary_momentum and boundary_energy, the energy to the time-integration "
+              "error)")
 
 
 def dissipation_settings(value: Dissipation | dict[str, Any] | bool | None) -> Dissipation | None:

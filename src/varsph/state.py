@@ -56,6 +56,19 @@ class State:
     """Per-particle viscosity parameter (``None`` without dissipation)."""
     entropy: np.ndarray | None = None
     """SR dual-energy entropy constants ``K`` (``None`` otherwise)."""
+    held_velocity: np.ndarray | None = None
+    """``(N, d)``: the velocity of each held (boundary) particle, NaN rows for the fluid's
+    particles; ``None`` when no particle is held. A held particle moves at this velocity and
+    keeps its momenta, thermal variable, ``alpha`` and ``entropy``: no rate acts on it (the
+    integrators, :func:`hold`), so a zone of them holds a far-field state (the open ends of a
+    tube, :class:`varsph.boundaries.OpenBoundary`). It still acts on its neighbours."""
+    boundary_momentum: np.ndarray | None = None
+    """``(d,)``: the momentum the held particles have absorbed (the integral of the rates of
+    momentum they were not advanced by, times their amounts), so that the total momentum plus
+    it is conserved; ``None`` until some is. Units of ``amount * momenta``."""
+    boundary_energy: float = 0.0
+    """The energy the held particles have absorbed likewise (the integral of
+    ``amount (de/dmomenta . dmomenta/dt + de/dthermal dthermal/dt)`` over them)."""
     work: float = 0.0
     """The work integral ``W = -int dH/dt dt`` of a Lagrangian that depends on the time
     explicitly (Milne coordinates, SPEC_MILNE §2.3: the longitudinal ``p dV`` work), so that
@@ -79,7 +92,17 @@ class State:
     def _arrays(self) -> dict[str, np.ndarray | None]:
         return {"positions": self.positions, "momenta": self.momenta, "amounts": self.amounts,
                 "thermal": self.thermal, "smoothing_length": self.smoothing_length,
-                "ids": self.ids, "alpha": self.alpha, "entropy": self.entropy}
+                "ids": self.ids, "alpha": self.alpha, "entropy": self.entropy,
+                "held_velocity": self.held_velocity}
+
+    def held(self) -> np.ndarray | None:
+        """``(N,)`` bool: the held particles (:attr:`held_velocity`), or ``None`` when there
+        are none."""
+        hv = self.held_velocity
+        if hv is None:
+            return None
+        mask = np.isfinite(hv[:, 0])
+        return mask if mask.any() else None
 
     def particle_arrays(self) -> list[np.ndarray | None]:
         """The per-particle arrays (first axis: the particle), ``ids`` included, as a
@@ -122,6 +145,15 @@ class State:
                           (thermal_name, self.thermal)):
             if arr is not None and np.shape(arr) != (n,):
                 raise StateError(f"{name} must have shape ({n},), got {np.shape(arr)}")
+        if self.held_velocity is not None:
+            hv = np.asarray(self.held_velocity)
+            if hv.shape != (n, d):
+                raise StateError(f"held_velocity must have shape ({n}, {d}), got {hv.shape}")
+            fin = np.isfinite(hv)
+            bad = fin.any(axis=1) & ~fin.all(axis=1)
+            if bad.any():
+                raise StateError(f"particle {_first(bad)}: held_velocity must be finite (held) "
+                                 f"or NaN (fluid) in every component, got {hv[_first(bad)].tolist()}")
         if np.shape(self.smoothing_length) != (n,):
             raise StateError(f"smoothing_length must have shape ({n},), got "
                              f"{np.shape(self.smoothing_length)}")
@@ -141,6 +173,27 @@ class State:
                 need = "finite and >= 0" if thermal_rule == "non-negative" else "finite"
                 raise StateError(f"particle {i}: {thermal_name} must be {need}, got {arr[i]!r}")
         domain.check_inside(np.asarray(self.positions))
+
+
+def hold(rate: np.ndarray | None, held: np.ndarray | None) -> np.ndarray | None:
+    """``rate`` (``(N,)`` or ``(N, d)``) with the rows of the ``held`` particles zero (a copy;
+    ``rate`` itself when nothing is held or it is ``None``): what an integrator advances a
+    held particle by."""
+    if held is None or rate is None:
+        return rate
+    out = np.array(rate, copy=True)
+    out[held] = 0.0
+    return out
+
+
+def held_drift(velocity: np.ndarray, state: State, held: np.ndarray | None) -> np.ndarray:
+    """The velocities ``(N, d)`` an integrator drifts the particles with: ``velocity``, with
+    the held particles' rows replaced by their :attr:`State.held_velocity`."""
+    if held is None:
+        return velocity
+    out = np.array(velocity, copy=True)
+    out[held] = state.held_velocity[held]
+    return out
 
 
 def _first(mask: np.ndarray) -> int:

@@ -9,6 +9,7 @@ returns a :class:`Section` of the Markdown report ``DIR/report.md``.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,9 +27,11 @@ from .exact import (
     gubser_ideal,
     sedov_shock_radius,
     sedov_solution,
+    sr_riemann_solution,
 )
 from .formulations.milne import HBARC
 from .freezeout import SwitchingSurface, compare_with_gubser, freeze_out
+from .plotting import plot_state
 from .problems.acoustic_wave import measure_sound_speed
 from .problems.bjorken import cooling_ratio, temperatures_by_id
 from .problems.gresho import azimuthal_velocity, l1_vphi
@@ -38,7 +41,7 @@ from .problems.sedov import default_t_end, shock_radius
 from .problems.shock_tube import exact_profiles, l1_errors
 from .problems.square import run_and_measure
 from .problems.sr_acoustic_wave import measure_sound_speed as sr_measure_sound_speed
-from .problems.sr_shock_tube import exact_mirrored, measure_wall, shell_peak
+from .problems.sr_shock_tube import exact_tube, measure_wall, shell_peak
 from .problems.sr_shock_tube import l1_errors as sr_l1_errors
 
 
@@ -125,11 +128,30 @@ def validate_shock_tube(mode: str, out: Path) -> Section:
         wrows.append({"reference": ref, "n_left": nl, "L1(rho)": err["rho"], "L1(v)": err["v"],
                       "L1(P)": err["P"], **_drifts(sim)})
     sec.tables.append(("Reference weights", wrows))
+    trows = []
+    toro = {"rho_left": 1.0, "v_left": -2.0, "P_left": 0.4, "rho_right": 1.0, "v_right": 2.0,
+            "P_right": 0.4, "t_end": 0.15}
+    for boundary in ("open", "mirrored"):
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():  # (the mirrored tube warns of its walls' waves)
+            warnings.simplefilter("ignore")
+            sim = problems.get("shock_tube").build(n_left=400, boundary=boundary, **toro)
+        sim.run(0.15, snapshots=0, diagnostics_every=10)
+        err = l1_errors(sim)
+        trows.append({"boundary": boundary, "n_left": 400, "N": sim.state_size,
+                      "L1(rho)": err["rho"], "L1(v)": err["v"], "L1(P)": err["P"], **_drifts(sim),
+                      "wall s": time.perf_counter() - t0})
+        if boundary == "open":
+            toro_sim = sim
+    sec.tables.append(("Toro's 123 problem (rho 1, v -2 / +2, P 0.4, t = 0.15): open ends "
+                       "against the mirrored tube, whose walls start shocks at t = 0", trows))
+    sec.figures.append(_tube_figure(toro_sim, out / "shock_tube_123.png",
+                                    "Toro 123, open ends, n_left = 400, t = 0.15"))
     plt = _plt()
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     r = last.rates()
     x = last.state.positions[:, 0]
-    sel = x < 1.0
+    sel = (x >= 0.0) & (x < 1.0)  # (the tube: not its mirror image, nor the held ends)
     xs = np.linspace(0, 1, 2001)
     ex = exact_profiles(last.parameters, xs, last.state.time)
     for ax, name, val, e in zip(axes, ("density", "velocity", "pressure"),
@@ -330,15 +352,33 @@ def _sr_tube_run(**params):
     return sim, row
 
 
+def _sr_l1_window(sim, sel: np.ndarray) -> float:
+    """``L1(rho)`` of an SR tube over the particles ``sel`` (weights ``V = nu / N``)."""
+    r = sim.rates()
+    p = sim.parameters
+    left = (p["rho_left"], p["vx_left"], p["vt_left"], p["P_left"])
+    right = (p["rho_right"], p["vx_right"], p["vt_right"], p["P_right"])
+    sol = sr_riemann_solution(sim.state.positions[sel, 0], sim.state.time, *left, *right,
+                              p["gamma"], x0=p["x0"])
+    V = sim.state.amounts[sel] / r.N[sel]
+    return float(np.sum(V * np.abs(r.n[sel] - sol["density"])) / np.sum(V))
+
+
 def _sr_tube_figure(sim, path: Path, title: str) -> Path:
     f = sim.snapshot_fields()
     x = f["Coordinates"][:, 0]
-    sel = x < 1.0
+    sel = (x >= 0.0) & (x < 1.0)
     xs = np.linspace(0.0, 1.0, 2001)
-    ex = exact_mirrored(sim.parameters, xs, sim.state.time)
+    ex = exact_tube(sim.parameters, xs, sim.state.time)
     return _profile_figure(path, title, x[sel],
                            {"density": f["Density"][sel], "velocity": f["Velocities"][sel, 0],
                             "pressure": f["Pressure"][sel]}, xs, ex)
+
+
+def _tube_figure(sim, path: Path, title: str) -> Path:
+    """Density, velocity and pressure of a Newtonian tube against the exact solution where it
+    holds (:func:`~varsph.problems.shock_tube.exact_tube`; held particles in grey)."""
+    return plot_state(sim, path, title=title, fields=["density", "velocity", "pressure"])
 
 
 def validate_sr_shock_tube(mode: str, out: Path) -> Section:
@@ -370,8 +410,26 @@ def validate_sr_shock_tube(mode: str, out: Path) -> Section:
     sec.tables.append(("Problem 2 (P 1000 / 0.01, rho 1 / 1): the thin shell", rows2))
     sec.figures.append(_sr_tube_figure(last, out / "sr_shock_tube_mm2.png",
                                        f"Marti-Muller 2, n_left = {last.parameters['n_left']}, t = 0.4"))
+    rzp = {"rho_left": 1.0, "vx_left": 0.5, "P_left": 1.0, "rho_right": 0.125, "P_right": 0.1}
+    rows3 = []
+    for boundary, nl in (("open", 400), ("open", 800), ("mirrored", 800)):
+        with warnings.catch_warnings():  # (the mirrored tube warns of its walls' waves)
+            warnings.simplefilter("ignore")
+            last, row = _sr_tube_run(n_left=nl, boundary=boundary, **rzp)
+        row.pop("shell peak")
+        x = last.state.positions[:, 0]
+        row["L1(rho) |x-0.5|<=0.4"] = _sr_l1_window(last, np.abs(x - 0.5) <= 0.4)
+        rows3.append({"boundary": boundary, **row})
+        if boundary == "open" and nl == 800:
+            rzp_sim = last
+    sec.tables.append(("Bulk motion (Rezzolla, Zanotti & Pons 2003: rho 1 / 0.125, P 1 / 0.1, "
+                       "vx 0.5 / 0): open ends against the mirrored tube", rows3))
+    sec.figures.append(_sr_tube_figure(rzp_sim, out / "sr_shock_tube_rzp.png",
+                                       "RZP bulk-motion tube, open ends, n_left = 800, t = 0.4"))
     sec.notes.append("L1(q) = sum V |q - q_exact| / sum V over the tube [0, 1] with V = nu / N; rho is the "
-                     "rest-frame density. Exact solution: `varsph.exact.sr_riemann_solution`.")
+                     "rest-frame density. Exact solution: `varsph.exact.sr_riemann_solution`. "
+                     "The tubes have open ends (held zones in the far-field states) unless "
+                     "stated.")
     return sec
 
 

@@ -159,6 +159,14 @@ class Formulation:
         """Per-particle arrays a snapshot stores (``PartType0``), by GADGET/SWIFT name."""
         raise NotImplementedError
 
+    def energy_gradient(self, state: State, rates: Any) -> tuple[np.ndarray | None,
+                                                                  np.ndarray | None]:
+        """``(de/dmomenta (N, d), de/dthermal (N,))``: how the energy per unit amount ``e`` of
+        each particle depends on its momenta and its thermal variable at fixed positions
+        (``None`` where it does not), at the state ``rates`` were evaluated at: what the
+        energy a held particle absorbs is measured with (:attr:`State.boundary_energy`)."""
+        raise NotImplementedError
+
     def to_dict(self) -> dict[str, Any]:
         """The settings, with ``"regime"``: :meth:`from_dict` rebuilds the formulation."""
         raise NotImplementedError

@@ -496,6 +496,13 @@ class NewtonianFormulation(Formulation):
         u = self.internal_energy_of(domain, state, rates, matches, exact)
         return totals(state.positions, state.momenta, state.amounts, u)
 
+    def energy_gradient(self, state: State, rates: Rates) -> tuple[np.ndarray, np.ndarray]:
+        """``(v, de/dthermal)`` of ``e = v^2 / 2 + u`` at fixed density: ``1`` for the thermal
+        variable ``u``, ``u / A`` for ``A`` (``u = A rho^(gamma - 1) / (gamma - 1)``)."""
+        if self.thermal == "internal_energy":
+            return state.momenta, np.ones(state.n)
+        return state.momenta, rates.internal_energy / rates.entropy
+
     def snapshot_fields(self, state: State, rates: Rates) -> dict[str, np.ndarray]:
         """Per-particle arrays a snapshot stores, by GADGET/SWIFT name."""
         return {

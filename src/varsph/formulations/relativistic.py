@@ -981,6 +981,15 @@ class RelativisticFormulation(Formulation):
         prim = (rates if matches == MATCHES_ALL else exact()).primitives
         return prim.u if prim.u is not None else prim.w - 1.0
 
+    def energy_gradient(self, state: State, rates: SRRates) -> tuple[np.ndarray | None,
+                                                                      np.ndarray | None]:
+        """``de/dS = v`` in the entropy form (``K`` constant: no thermal rate); in the energy
+        form the energy per base is the state's own ``e_tilde`` (``de/de_tilde = 1``) and does
+        not depend on ``S``."""
+        if self.thermal == "energy":
+            return None, np.ones(state.n)
+        return rates.v, None
+
     def snapshot_fields(self, state: State, rates: SRRates) -> dict[str, np.ndarray]:
         """Per-particle arrays a snapshot stores, by GADGET/SWIFT name (``Masses`` are the
         amounts ``nu``, ``Velocities`` the recovered three-velocities)."""

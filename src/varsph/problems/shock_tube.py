@@ -1,15 +1,25 @@
 """Shock tube (VALIDATION N1; SPEC §9 T13): any two ideal-gas states, default Sod.
 
 Equal-mass particles on lattices whose spacing gives each side its density. The tube ``[0, 1]``
-is made periodic by appending its mirror image on ``[1, 2]`` (``x -> 2 - x``, ``v -> -v``), which
-is equivalent to reflecting walls at ``x = 0`` and ``x = 1`` and leaves no free boundaries.
+has open ends by default (``boundary = "open"``, :mod:`varsph.problems._tube`): a zone of held
+particles (:mod:`varsph.boundaries`) on each side keeps its far-field state, so that any
+velocities (Toro's 123 problem, a state in bulk motion) give the infinite-tube Riemann problem
+until a wave reaches an end; the problem warns when ``t_end`` lets one, and ``final.png`` draws
+the exact solution only where it holds. ``boundary = "mirrored"`` makes the tube periodic by
+appending its mirror image on ``[1, 2]`` (``x -> 2 - x``, ``v -> -v``), which is equivalent to
+reflecting walls at ``x = 0`` and ``x = 1`` and leaves no free boundaries (a state moving along
+the tube then starts a wave at a wall at ``t = 0``). Sod at ``n_left = 400`` gives the same
+``L1`` errors both ways (to 1e-7: its waves stay inside the tube until ``t = 0.285``), with half
+the particles open.
+
 In 2-D/3-D the tube is a slab, periodic across, with a lattice in the transverse directions,
 or (``lattice = "glass"``) two glasses: each state fills its periodic stretch of the box (the left
 one ``[2 - x0, 2) + [0, x0)``, the right one ``[x0, 2 - x0)``) with a periodic glass
 (:mod:`varsph.ics.glass`) whose spacing gives its density, so that the spacings have the ratio
 ``(rho_left / rho_right)^(1/d)`` (the left one tiled from blocks about a slab width long; the
 mass is the left state's over its count, the right one has as many particles as that mass and
-its density ask for). The glass set-up is periodic but not mirror-symmetric: the two Riemann
+its density ask for). The open tube continues each glass (periodic) through its held zone. The
+mirrored glass set-up is periodic but not mirror-symmetric: the two Riemann
 problems are alike, not mirror images (the waves reach ``x = 0`` and ``x = 1`` after ``t = 0.2``
 for the default states). ``relax_contacts > 0`` relaxes the two glasses together at equal
 pressure (:func:`varsph.ics.glass.relax`, an isothermal gas with ``P`` equal on both sides);
@@ -29,12 +39,25 @@ from typing import Any
 
 import numpy as np
 
+from ..boundaries import OpenBoundary
+from ..engine.evaluation import default_eta
 from ..engine.geometry import Domain
+from ..engine.kernels import Kernel
 from ..errors import ConfigError
 from ..exact import riemann_solution, riemann_star
 from ..ics.glass import glass, relax, tile
 from ..simulation import Simulation
 from ._base import Problem, check_common, dissipation_from
+from ._tube import (
+    Validity,
+    check_boundary,
+    lattice,
+    mask_outside,
+    segments,
+    valid_interval,
+    warn_if_reached,
+    zone_width,
+)
 
 PARAMETERS: dict[str, tuple[Any, str]] = {
     "rho_left": (1.0, "density left of the interface"),
@@ -46,6 +69,9 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "gamma": (1.4, "adiabatic index"),
     "x0": (0.5, "interface position in the tube [0, 1]"),
     "t_end": (0.2, "end time"),
+    "boundary": ("open", "tube ends: open (zones of held particles keep the far-field states: "
+                         "the infinite-tube Riemann problem for any velocities) or mirrored "
+                         "(the periodic box [0, 2) with the mirror image: reflecting walls)"),
     "n_left": (400, "particles along x in the left state [0, x0)"),
     "dimension": (1, "1 (tube) or 2/3 (slab periodic across)"),
     "layers": (8, "2-D/3-D: lattice rows across the slab on the low-density side"),
@@ -80,12 +106,6 @@ def _points(count: float, where: str) -> int:
     return max(1, int(round(count)))
 
 
-def _segment(a: float, b: float, spacing: float) -> np.ndarray:
-    """Lattice points in ``[a, b)`` with about ``spacing``, adjusted to fill the segment evenly."""
-    n = _points((b - a) / spacing, f"along x in [{a:.3g}, {b:.3g})")
-    return a + (np.arange(n) + 0.5) * (b - a) / n
-
-
 LATTICES = ("cubic", "glass")
 """The arrangements of the slab (``lattice``)."""
 
@@ -97,6 +117,7 @@ def build(p: dict[str, Any]) -> Simulation:
         raise ConfigError(f"dimension must be 1, 2 or 3, got {d}")
     if p["lattice"] not in LATTICES:
         raise ConfigError(f"lattice must be one of {', '.join(LATTICES)}, got {p['lattice']!r}")
+    check_boundary(p)
     if p["lattice"] == "glass":
         return _build_glass(p)
     x0, nl = p["x0"], p["n_left"]
@@ -108,13 +129,12 @@ def build(p: dict[str, Any]) -> Simulation:
     # equal masses: m = rho dx^d per side, transverse spacing shared by the lattice
     if d == 1:
         m = rl * dxl
-        cross = np.zeros((1, 0))
         width = np.zeros(0)
         dxr = m / rr
         if (1.0 - x0) / dxr < min_n:
             raise ConfigError(f"n_left={nl} leaves fewer than {min_n} particles on the right side")
         left_x, right_x = dxl, dxr
-        cross_l = cross_r = cross
+        cross_l = cross_r = np.zeros((1, 0))
         area_l = area_r = 1.0
     else:
         if p["layers"] < 6:
@@ -134,18 +154,20 @@ def build(p: dict[str, Any]) -> Simulation:
         cross_r, area_r = cross_section(dxr_nominal)
         m = rl * dxl * area_l
         left_x, right_x = dxl, m / (rr * area_r)
-    segments = [  # (a, b, x spacing, cross-section, velocity)
-        (0.0, x0, left_x, cross_l, p["v_left"], rl, p["P_left"]),
-        (x0, 1.0, right_x, cross_r, p["v_right"], rr, p["P_right"]),
-        (1.0, 2.0 - x0, right_x, cross_r, -p["v_right"], rr, p["P_right"]),
-        (2.0 - x0, 2.0, left_x, cross_l, -p["v_left"], rl, p["P_left"]),
-    ]
-    lattices = [_segment(a, b, sx) for a, b, sx, *_ in segments]
-    _points(sum(xs.size * seg[3].shape[0] for xs, seg in zip(lattices, segments, strict=True)),
+    _points((1.0 - x0) / right_x, "along x in the right state")
+    H = _support(p, d, left_x * area_l, right_x * area_r)
+    zones = (zone_width(H[0], p["v_left"], p["t_end"]), zone_width(H[1], -p["v_right"], p["t_end"]))
+    segs = segments(x0, left_x, right_x, p["boundary"], zones)
+    lattices = [lattice(seg) for seg in segs]
+    cross = {"left": cross_l, "right": cross_r}
+    _points(sum(xs.size * cross[seg.side].shape[0] for xs, seg in zip(lattices, segs, strict=True)),
             "in all")
-    pos, vel, u = [], [], []
+    state = {"left": (p["v_left"], rl, p["P_left"]), "right": (p["v_right"], rr, p["P_right"])}
+    pos, vel, u, held = [], [], [], []
     g = p["gamma"]
-    for xs, (_, _, _, cs, v, rho, P) in zip(lattices, segments, strict=True):
+    for xs, seg in zip(lattices, segs, strict=True):
+        cs = cross[seg.side]
+        v, rho, P = state[seg.side]
         n = xs.size * cs.shape[0]
         block = np.empty((n, d))
         block[:, 0] = np.repeat(xs, cs.shape[0])
@@ -153,15 +175,40 @@ def build(p: dict[str, Any]) -> Simulation:
             block[:, 1:] = np.tile(cs, (xs.size, 1))
         pos.append(block)
         vb = np.zeros((n, d))
-        vb[:, 0] = v
+        vb[:, 0] = -v if seg.mirrored else v
         vel.append(vb)
         u.append(np.full(n, P / ((g - 1.0) * rho)))
-    pos = np.concatenate(pos)
-    box = np.concatenate([[2.0], width])
-    sim = Simulation.from_arrays(pos, np.concatenate(vel), m, np.concatenate(u), dimension=d,
-                                 box=box, periodic=True, kernel=p["kernel"],
-                                 reference=p["reference"], gamma=g, eta=p["eta"],
-                                 courant=p["courant"], dissipation=dissipation_from(p))
+        held.append(np.full(n, seg.held))
+    return _simulation(p, np.concatenate(pos), np.concatenate(vel), m, np.concatenate(u),
+                       np.concatenate(held), width)
+
+
+def _support(p: dict[str, Any], d: int, vol_left: float, vol_right: float) -> tuple[float, float]:
+    """The support radius ``H = eta (V)^(1/d)`` of each state for its volume per particle
+    ``V`` (the depth of its held zone, :func:`~varsph.problems._tube.zone_width`)."""
+    eta = default_eta(Kernel(p["kernel"], d)) if p["eta"] is None else p["eta"]
+    return eta * vol_left ** (1.0 / d), eta * vol_right ** (1.0 / d)
+
+
+def _simulation(p: dict[str, Any], pos: np.ndarray, vel: np.ndarray, m: float, u: np.ndarray,
+                held: np.ndarray, width: np.ndarray) -> Simulation:
+    """The tube's simulation: the mirrored tube in the periodic box ``[0, 2)`` (periodic
+    across), or the open one with its x axis open and its zones held
+    (:class:`~varsph.boundaries.OpenBoundary` of the tube ``[0, 1)``)."""
+    d = pos.shape[1]
+    # (the layout is valid: say now whether a wave reaches an end before t_end)
+    warn_if_reached(tube_validity(p), p["t_end"], p["boundary"], "shock_tube", stacklevel=5)
+    if p["boundary"] == "mirrored":
+        box, periodic = np.concatenate([[2.0], width]), True
+    else:
+        box = np.array([[0.0] * d, [1.0, *width]])
+        periodic = [False] + [True] * (d - 1)
+    sim = Simulation.from_arrays(pos, vel, m, u, dimension=d, box=box, periodic=periodic,
+                                 kernel=p["kernel"], reference=p["reference"], gamma=p["gamma"],
+                                 eta=p["eta"], courant=p["courant"],
+                                 dissipation=dissipation_from(p))
+    if held.any():
+        sim.hold(held, vel, OpenBoundary(0, 0.0, 1.0))
     return sim
 
 
@@ -197,25 +244,51 @@ def _build_glass(p: dict[str, Any]) -> Simulation:
     n_r = max(1, int(round(rr * 2.0 * (1.0 - x0) * w ** (d - 1) / m)))
     right = _glass_block([n_r, *[1] * (d - 1)], [2.0 * (1.0 - x0), *[w] * (d - 1)], p)
     left[:, 0] -= x0
-    left[left[:, 0] < 0.0, 0] += 2.0  # ([-x0, x0) -> [2 - x0, 2) + [0, x0))
-    left[left[:, 0] >= 2.0, 0] = np.nextafter(2.0, 0.0)
     right[:, 0] += x0
+    box = np.array([2.0, *[w] * (d - 1)])
+    mirrored = p["boundary"] == "mirrored"
+    if mirrored or p["relax_contacts"] > 0:
+        left[left[:, 0] < 0.0, 0] += 2.0  # ([-x0, x0) -> [2 - x0, 2) + [0, x0))
+        left[left[:, 0] >= 2.0, 0] = np.nextafter(2.0, 0.0)
+    if p["relax_contacts"] > 0:  # (isothermal, equal pressure: P = T rho, T = 1 on the left)
+        T = np.concatenate([np.ones(len(left)), np.full(len(right), rl / rr)])
+        both = _relax_contacts(np.concatenate([left, right]), box, m, T, p)
+        left, right = both[:len(left)], both[len(left):]
+        if not mirrored:
+            left[left[:, 0] >= 1.0, 0] -= 2.0  # (back to [-x0, x0))
+    if mirrored:
+        held = np.zeros(len(left) + len(right), dtype=bool)
+    else:  # the open tube: each glass continued past its end (periodic) and cut to its zone
+        H = _support(p, d, dxl**d, dxr**d)
+        left = _continue(left, 2.0 * x0, -zone_width(H[0], p["v_left"], p["t_end"]), x0)
+        right = _continue(right, 2.0 * (1.0 - x0), x0,
+                          1.0 + zone_width(H[1], -p["v_right"], p["t_end"]))
+        x = np.concatenate([left[:, 0], right[:, 0]])
+        held = (x < 0.0) | (x >= 1.0)
     pos = np.concatenate([left, right])
     is_left = np.arange(len(pos)) < len(left)
-    box = np.array([2.0, *[w] * (d - 1)])
     rho = np.where(is_left, rl, rr)
-    if p["relax_contacts"] > 0:  # (isothermal, equal pressure: P = T rho, T = 1 on the left)
-        pos = _relax_contacts(pos, box, m, rl / rho, p)
-    x = pos[:, 0]
+    # (the mirror image moves the other way)
+    sign = np.where(pos[:, 0] < 1.0, 1.0, -1.0) if mirrored else 1.0
     vel = np.zeros_like(pos)
-    vel[:, 0] = np.where(is_left, np.where(x < 1.0, p["v_left"], -p["v_left"]),
-                         np.where(x < 1.0, p["v_right"], -p["v_right"]))
+    vel[:, 0] = sign * np.where(is_left, p["v_left"], p["v_right"])
     P = np.where(is_left, p["P_left"], p["P_right"])
     u = P / ((g - 1.0) * rho)
-    return Simulation.from_arrays(pos, vel, m, u, dimension=d, box=box, periodic=True,
-                                  kernel=p["kernel"], reference=p["reference"], gamma=g,
-                                  eta=p["eta"], courant=p["courant"],
-                                  dissipation=dissipation_from(p))
+    return _simulation(p, pos, vel, m, u, held, np.full(d - 1, w))
+
+
+def _continue(block: np.ndarray, period: float, lo: float, hi: float) -> np.ndarray:
+    """The periodic glass ``block`` (period ``period`` along x) repeated along x and cut to
+    ``[lo, hi)``."""
+    x = block[:, 0]
+    k_lo = math.floor((lo - x.max()) / period)
+    k_hi = math.ceil((hi - x.min()) / period)
+    parts = []
+    for k in range(k_lo, k_hi + 1):
+        shifted = block.copy()
+        shifted[:, 0] += k * period
+        parts.append(shifted[(shifted[:, 0] >= lo) & (shifted[:, 0] < hi)])
+    return np.concatenate(parts)
 
 
 def _glass_block(counts: list[int], lengths: list[float], p: dict[str, Any]) -> np.ndarray:
@@ -242,19 +315,51 @@ def _relax_contacts(pos: np.ndarray, box: np.ndarray, m: float, T: np.ndarray,
 
 
 def exact_profiles(p: dict[str, Any], x: np.ndarray, t: float) -> tuple[np.ndarray, ...]:
-    """Exact ``(rho, v, P)`` at tube positions ``x`` in ``[0, 1]`` and time ``t``."""
+    """Exact ``(rho, v, P)`` of the infinite tube at positions ``x`` and time ``t``."""
     return riemann_solution(x, t, p["rho_left"], p["v_left"], p["P_left"], p["rho_right"],
                             p["v_right"], p["P_right"], p["gamma"], x0=p["x0"])
 
 
-def exact_mirrored(p: dict[str, Any], x: np.ndarray, t: float) -> dict[str, np.ndarray]:
-    """Exact solution on the whole periodic box ``[0, 2)``: the tube and its mirror image."""
-    xm = np.where(x < 1.0, x, 2.0 - x)
+def _sample(x: np.ndarray, t: float, left: tuple, right: tuple, x0: float, gamma: float
+            ) -> dict[str, np.ndarray]:
+    """The exact solution of states ``(rho, v, P)`` with ``speed = |v| + c``."""
+    rho, v, P = riemann_solution(x, t, *left, *right, gamma, x0=x0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = np.where(rho > 0.0, np.sqrt(gamma * P / np.where(rho > 0.0, rho, 1.0)), 0.0)
+    return {"density": rho, "velocity": v, "pressure": P, "speed": np.abs(v) + c}
+
+
+def tube_validity(p: dict[str, Any]) -> Validity:
+    """Where the exact infinite-tube solution holds in this tube (:mod:`varsph.problems._tube`)."""
+    g = p["gamma"]
+    left = (p["rho_left"], p["v_left"], p["P_left"])
+    right = (p["rho_right"], p["v_right"], p["P_right"])
+    # the fastest wave: a shock into either state or a rarefaction into vacuum
+    reach = 4.0 * max(abs(st[1]) + math.sqrt(g * st[2] / st[0]) * max(1.0, 2.0 / (g - 1.0))
+                      for st in (left, right))
+    return valid_interval(lambda x, t, a, b, x0: _sample(x, t, a, b, x0, g), left, right,
+                          p["x0"], p["boundary"], reach, lambda st: (st[0], -st[1], st[2]))
+
+
+def exact_tube(p: dict[str, Any], x: np.ndarray, t: float) -> dict[str, np.ndarray]:
+    """The exact solution at the positions ``x`` of the tube's particles (the mirrored tube's
+    image ``[1, 2)`` folded back, its velocities reversed), NaN where it does not hold at ``t``
+    (:func:`tube_validity`): what ``final.png`` draws."""
+    mirrored = p["boundary"] == "mirrored"
+    xm = np.where(x < 1.0, x, 2.0 - x) if mirrored else np.asarray(x, dtype=np.float64)
     rho, v, P = exact_profiles(p, xm, t)
     with np.errstate(divide="ignore", invalid="ignore"):
         u = np.where(rho > 0, P / ((p["gamma"] - 1.0) * rho), np.nan)
-    return {"density": rho, "velocity": np.where(x < 1.0, v, -v), "pressure": P,
-            "internal_energy": u}
+    out = {"density": rho, "velocity": np.where(x < 1.0, v, -v) if mirrored else v,
+           "pressure": P, "internal_energy": u}
+    return mask_outside(out, xm, tube_validity(p).interval(t))
+
+
+def in_tube(sim: Simulation) -> np.ndarray:
+    """``(N,)`` bool: the particles in the tube ``[0, 1)`` (not its mirror image, not past an
+    open end)."""
+    x = sim.state.positions[:, 0]
+    return (x >= 0.0) & (x < 1.0)
 
 
 def l1_errors(sim: Simulation) -> dict[str, float]:
@@ -264,7 +369,7 @@ def l1_errors(sim: Simulation) -> dict[str, float]:
     """
     r = sim.rates()
     x = sim.state.positions[:, 0]
-    sel = x < 1.0
+    sel = in_tube(sim)
     rho, v, P = exact_profiles(sim.parameters, x[sel], sim.state.time)
     V = sim.state.amounts[sel] / r.density[sel]
     out = {}
@@ -302,6 +407,6 @@ PROBLEM = Problem(
     description="Riemann problem for any two ideal-gas states (default Sod), 1-D tube or 3-D slab",
     parameters=PARAMETERS,
     builder=build,
-    exact_1d=exact_mirrored,
+    exact_1d=exact_tube,
     observables=observables,
 )

@@ -3,9 +3,13 @@ Marti & Mueller (1994) problem 1, and the wall shock (R3) as the collision of tw
 
 Units ``c = 1``. Particles carry equal amounts ``nu`` of baryons (rest mass) and sit on lattices
 whose spacing gives each side its lab-frame density ``N = W rho`` (``W`` the Lorentz factor). The
-tube ``[0, 1]`` is made periodic by appending its mirror image on ``[1, 2]`` (``x -> 2 - x``,
-``v_x -> -v_x``), which is equivalent to reflecting walls at ``x = 0`` and ``x = 1``. A transverse
-velocity ``v_t`` (along y) needs ``dimension = 2``: the tube is then a slab, periodic across.
+tube ``[0, 1]`` has open ends by default: zones of held particles in the far-field states
+(:mod:`varsph.problems._tube`, :mod:`varsph.boundaries`), so a tube with bulk motion is the
+infinite-tube Riemann problem (Rezzolla, Zanotti & Pons 2003); ``boundary = "mirrored"`` makes
+it periodic by appending its mirror image on ``[1, 2]`` (``x -> 2 - x``, ``v_x -> -v_x``),
+which is equivalent to reflecting walls at ``x = 0`` and ``x = 1`` (the wall shock's set-up). A
+transverse velocity ``v_t`` (along y) needs ``dimension = 2``: the tube is then a slab,
+periodic across.
 """
 
 from __future__ import annotations
@@ -15,11 +19,23 @@ from typing import Any
 
 import numpy as np
 
+from ..boundaries import OpenBoundary
+from ..engine.evaluation import default_eta
+from ..engine.kernels import Kernel
 from ..errors import ConfigError
 from ..exact import sr_riemann_solution, sr_riemann_star
 from ..simulation import Simulation
 from ._base import Problem, check_common, dissipation_from
-from .shock_tube import _segment
+from ._tube import (
+    Validity,
+    check_boundary,
+    lattice,
+    mask_outside,
+    segments,
+    valid_interval,
+    warn_if_reached,
+    zone_width,
+)
 
 SR_COMMON: dict[str, tuple[Any, str]] = {
     "reference": ("base", "volume weight: base (x = nu), entropy_weighted (x = nu K^(1/Gamma)), "
@@ -44,6 +60,9 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     **SR_COMMON,
     "x0": (0.5, "interface position in the tube [0, 1]"),
     "t_end": (0.4, "end time"),
+    "boundary": ("open", "tube ends: open (zones of held particles keep the far-field states: "
+                         "the infinite-tube Riemann problem for any velocities) or mirrored "
+                         "(the periodic box [0, 2) with the mirror image: reflecting walls)"),
     "n_left": (1000, "particles along x in the left state [0, x0)"),
     "dimension": (1, "1 (tube) or 2 (slab periodic across; carries the transverse velocity)"),
     "layers": (8, "2-D: lattice rows across the slab on the low-density side"),
@@ -72,8 +91,11 @@ def _check_speeds(p: dict[str, Any], sides: tuple[str, ...] = ("left", "right"))
 
 
 def tube(p: dict[str, Any], left: tuple[float, float, float, float],
-         right: tuple[float, float, float, float], n_left: int, x0: float):
-    """Build the mirrored periodic SR tube for states ``(rho, vx, vt, P)``.
+         right: tuple[float, float, float, float], n_left: int, x0: float,
+         boundary: str = "mirrored"):
+    """Build the SR tube for states ``(rho, vx, vt, P)`` with ``boundary`` ends (``open``:
+    zones of held particles ``t_end`` deep for inflow, ``mirrored``: the periodic box
+    ``[0, 2)``).
 
     Returns the :class:`~varsph.simulation.Simulation`.
     """
@@ -99,6 +121,7 @@ def tube(p: dict[str, Any], left: tuple[float, float, float, float],
             raise ConfigError(f"n_left={n_left} leaves fewer than {min_n} particles on the right side")
         spacing = {"left": (dxl, np.zeros((1, 0))), "right": (dxr, np.zeros((1, 0)))}
         width = np.zeros(0)
+        vol = {"left": dxl, "right": dxr}
     else:
         if p["layers"] < 6:
             raise ConfigError(f"layers must be >= 6 so that H < half the slab, got {p['layers']}")
@@ -114,15 +137,20 @@ def tube(p: dict[str, Any], left: tuple[float, float, float, float],
         cr, dyr = rows(dxr_nominal)
         nu = NL * dxl * dyl
         spacing = {"left": (dxl, cl), "right": (nu / (NR * dyr), cr)}
-    segments = [  # (a, b, side, state, mirrored)
-        (0.0, x0, "left", left, False), (x0, 1.0, "right", right, False),
-        (1.0, 2.0 - x0, "right", right, True), (2.0 - x0, 2.0, "left", left, True),
-    ]
+        vol = {"left": dxl * dyl, "right": nu / NR}
+    eta = default_eta(Kernel(p["kernel"], d)) if p["eta"] is None else p["eta"]
+    H = {side: eta * v ** (1.0 / d) for side, v in vol.items()}
+    zones = (zone_width(H["left"], left[1], p["t_end"]),
+             zone_width(H["right"], -right[1], p["t_end"]))
+    segs = segments(x0, spacing["left"][0], spacing["right"][0], boundary, zones)
     g = p["gamma"]
-    pos, vel, K = [], [], []
-    for a, b, side, (rho, vx, vt, P), mirrored in segments:
-        sx, cs = spacing[side]
-        xs = _segment(a, b, sx)
+    states = {"left": left, "right": right}
+    pos, vel, K, held = [], [], [], []
+    for seg in segs:
+        rho, vx, vt, P = states[seg.side]
+        mirrored = seg.mirrored
+        cs = spacing[seg.side][1]
+        xs = lattice(seg)
         n = xs.size * cs.shape[0]
         block = np.empty((n, d))
         block[:, 0] = np.repeat(xs, cs.shape[0])
@@ -135,12 +163,22 @@ def tube(p: dict[str, Any], left: tuple[float, float, float, float],
             vb[:, 1] = vt
         vel.append(vb)
         K.append(np.full(n, P / rho**g))  # P = K n^Gamma (SPEC §6.1)
-    box = np.concatenate([[2.0], width])
-    return Simulation.from_primitives(
-        np.concatenate(pos), np.concatenate(vel), nu, dimension=d, K=np.concatenate(K), box=box,
-        periodic=True, kernel=p["kernel"], base="baryon", reference=p["reference"], gamma=g,
+        held.append(np.full(n, seg.held))
+    if boundary == "mirrored":
+        box, periodic = np.concatenate([[2.0], width]), True
+    else:  # (the x axis open; the box gives the periodic width across)
+        box = np.array([[0.0] * d, [1.0, *width]])
+        periodic = [False] + [True] * (d - 1)
+    vel = np.concatenate(vel)
+    sim = Simulation.from_primitives(
+        np.concatenate(pos), vel, nu, dimension=d, K=np.concatenate(K), box=box,
+        periodic=periodic, kernel=p["kernel"], base="baryon", reference=p["reference"], gamma=g,
         eta=p["eta"], courant=p["courant"], dissipation=dissipation_from(p),
         dual_energy=dual_energy_from(p))
+    held = np.concatenate(held)
+    if held.any():
+        sim.hold(held, vel, OpenBoundary(0, 0.0, 1.0))
+    return sim
 
 
 def states(p: dict[str, Any]) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -157,17 +195,57 @@ def build(p: dict[str, Any]):
     _check_speeds(p)
     if not 0.05 <= p["x0"] <= 0.95:
         raise ConfigError(f"x0 must be in [0.05, 0.95], got {p['x0']!r}")
+    boundary = check_boundary(p)
     left, right = states(p)
-    return tube(p, left, right, p["n_left"], p["x0"])
+    sim = tube(p, left, right, p["n_left"], p["x0"], boundary)
+    warn_if_reached(tube_validity(p), p["t_end"], boundary, "sr_shock_tube")
+    return sim
 
 
-def exact_mirrored(p: dict[str, Any], x: np.ndarray, t: float) -> dict[str, np.ndarray]:
-    """Exact solution on the whole periodic box ``[0, 2)``: the tube and its mirror image."""
+def _sample(x: np.ndarray, t: float, left: tuple, right: tuple, x0: float, gamma: float
+            ) -> dict[str, np.ndarray]:
+    """The exact SR solution of states ``(rho, vx, vt, P)`` with ``speed`` the largest
+    ``|lambda_+-|`` along x: ``lambda = (v_x (1 - c^2) +- c sqrt((1 - v^2)(1 - v_x^2 - v_t^2
+    c^2))) / (1 - v^2 c^2)`` with ``c^2 = Gamma P / (rho h)``."""
+    sol = sr_riemann_solution(x, t, *left, *right, gamma, x0=x0)
+    rho, P = sol["density"], sol["pressure"]
+    vx, vt = sol["velocity"], sol["transverse_velocity"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = 1.0 + gamma / (gamma - 1.0) * np.where(rho > 0.0, P / np.where(rho > 0, rho, 1.0), 0.0)
+        c2 = np.where(rho > 0.0, gamma * P / (np.where(rho > 0, rho, 1.0) * h), 0.0)
+    v2 = vx * vx + vt * vt
+    root = np.sqrt(np.maximum(c2 * (1.0 - v2) * (1.0 - vx * vx - vt * vt * c2), 0.0))
+    den = 1.0 - v2 * c2
+    speed = np.maximum(np.abs(vx * (1.0 - c2) + root), np.abs(vx * (1.0 - c2) - root)) / den
+    return {"density": rho, "velocity": vx, "pressure": P, "speed": speed,
+            "specific_internal_energy": sol["specific_internal_energy"]}
+
+
+def tube_validity(p: dict[str, Any]) -> Validity:
+    """Where the exact infinite-tube solution holds in this tube (:mod:`varsph.problems._tube`;
+    every wave is slower than light)."""
     left, right = states(p)
-    xm = np.where(x < 1.0, x, 2.0 - x)
+    return valid_interval(lambda x, t, a, b, x0: _sample(x, t, a, b, x0, p["gamma"]), left,
+                          right, p["x0"], p["boundary"], 1.0,
+                          lambda st: (st[0], -st[1], st[2], st[3]))
+
+
+def exact_tube(p: dict[str, Any], x: np.ndarray, t: float) -> dict[str, np.ndarray]:
+    """The exact solution at the positions ``x`` of the tube's particles (the mirrored tube's
+    image ``[1, 2)`` folded back, its velocities reversed), NaN where it does not hold at ``t``
+    (:func:`tube_validity`): what ``final.png`` draws."""
+    left, right = states(p)
+    mirrored = p["boundary"] == "mirrored"
+    xm = np.where(x < 1.0, x, 2.0 - x) if mirrored else np.asarray(x, dtype=np.float64)
     sol = sr_riemann_solution(xm, t, *left, *right, p["gamma"], x0=p["x0"])
-    return {"density": sol["density"], "velocity": np.where(x < 1.0, sol["velocity"], -sol["velocity"]),
-            "pressure": sol["pressure"], "internal_energy": sol["specific_internal_energy"]}
+    v = sol["velocity"]
+    out = {"density": sol["density"], "velocity": np.where(x < 1.0, v, -v) if mirrored else v,
+           "pressure": sol["pressure"], "internal_energy": sol["specific_internal_energy"]}
+    return mask_outside(out, xm, tube_validity(p).interval(t))
+
+
+exact_mirrored = exact_tube
+"""(The name of :func:`exact_tube` before open ends.)"""
 
 
 def l1_errors(sim) -> dict[str, float]:
@@ -175,7 +253,7 @@ def l1_errors(sim) -> dict[str, float]:
     ``L1(q) = sum V_a |q_a - q_exact(x_a)| / sum V_a`` with ``V_a = nu_a / N_a`` (VALIDATION R1)."""
     r = sim.rates()
     x = sim.state.positions[:, 0]
-    sel = x < 1.0
+    sel = (x >= 0.0) & (x < 1.0)
     p = sim.parameters
     left, right = states(p)
     sol = sr_riemann_solution(x[sel], sim.state.time, *left, *right, p["gamma"], x0=p["x0"])
@@ -200,7 +278,7 @@ PROBLEM = Problem(
     description="special-relativistic Riemann problem (default Marti-Muller 1), 1-D tube or 2-D slab",
     parameters=PARAMETERS,
     builder=build,
-    exact_1d=exact_mirrored,
+    exact_1d=exact_tube,
 )
 
 
@@ -240,7 +318,7 @@ def build_wall(p: dict[str, Any]):
         raise ConfigError(f"gamma must be in (1, 2] for the SR Gamma-law gas, got {g!r}")
     inflow, _ = _wall_states(p)
     # the tube [0, 1) moving right hits the wall at x = 1; its mirror image [1, 2) moves left
-    return tube(p, inflow, inflow, p["n"] // 2, 0.5)
+    return tube(p, inflow, inflow, p["n"] // 2, 0.5, "mirrored")
 
 
 def wall_jump(p: dict[str, Any]) -> dict[str, float]:
