@@ -42,7 +42,9 @@ from ..physics.dissipation import (
     IDEAL,
     TERMS,
     Dissipation,
+    cullen_dehnen_local,
     dissipation_pair,
+    pressure_gradient,
     terms_option,
 )
 from ..physics.eos import IdealGas
@@ -85,6 +87,9 @@ _COL_ALPHA = 12
 _COL_VELOCITY = 13
 """``v_a``, 3 columns (zero beyond the dimension), for ``v_ab . r_ab`` (SPEC §5, §7)."""
 _FORCE_COLUMNS = _COL_VELOCITY + 3
+_COL_PRESSURE_GRADIENT = _FORCE_COLUMNS
+"""``grad P_a``, 3 columns, only with ``_PRESSURE_JUMP`` (the table is then 3 columns wider):
+the conduction's trigger of the Cullen-Dehnen option (:func:`force_gather_term`)."""
 
 # Accumulators of the force pass (its output columns, in the order of the term's tuple).
 _OUT_FORCE = 0
@@ -96,6 +101,44 @@ _OUT_VISCOUS_HEATING = 4
 _OUT_CONDUCTION = 5
 """``m_a du_a/dt`` from the conduction (SPEC §7)."""
 _FORCE_OUTPUTS = 6
+
+# Outputs that the Cullen-Dehnen switch adds after those of the force pass (written by
+# :meth:`NewtonianFormulation.run_force` from :func:`gradient_gather_term`'s sums).
+_OUT_ALPHA_LOC = _FORCE_OUTPUTS
+"""``alpha_loc`` of the Cullen-Dehnen indicator (:func:`~varsph.physics.dissipation.cullen_dehnen_local`)."""
+_OUT_GRAD_DIV_V = _FORCE_OUTPUTS + 1
+"""``div v = tr(grad v)`` of the linear-exact gradient [1/time]."""
+_OUT_DDIV_V_DT = _FORCE_OUTPUTS + 2
+"""``D_t div v = tr(grad a) - tr(grad v grad v)`` [1/time^2] (Cullen & Dehnen 2010 eq. 8)."""
+_OUT_SHEAR_LIMITER = _FORCE_OUTPUTS + 3
+"""The limiter ``xi`` in [0, 1] (Cullen & Dehnen 2010 eq. 18)."""
+_OUT_CD_SIGNAL = _FORCE_OUTPUTS + 4
+"""``v_sig = max_b [(c_a + c_b) / 2 - min(0, v_ab . e_ab)]`` over ``r_ab < H_a`` [length/time]."""
+_CD_OUTPUTS = 5
+
+# Columns of the table of the gradient pass (:func:`gradient_gather_term`), sorted frame.
+_GR_H = 0
+"""``H_a``."""
+_GR_INV_H = 1
+"""``1 / H_a``."""
+_GR_GRADIENT_NORM = 2
+"""``C_d / H_a**(d+2)``."""
+_GR_VOLUME = 3
+"""``V_a = m_a / rho_a`` [length^d], the volume element of the gradient estimates."""
+_GR_WEIGHT = 4
+"""``x_a``, the volume weight of ``y_a``: the weights of ``R_a`` (Cullen & Dehnen eq. 17)."""
+_GR_SIGN = 5
+"""``sign(div v_a)`` of the force pass's ``div v = -(1/y) dy/dt``."""
+_GR_SOUND_SPEED = 6
+"""``c_a``."""
+_GR_VELOCITY = 7
+"""``v_a``, 3 columns."""
+_GR_ACCELERATION = 10
+"""``a_a = dv_a/dt`` of the force pass, 3 columns."""
+_GRADIENT_COLUMNS = _GR_ACCELERATION + 3
+_GRADIENT_SUMS = 30
+_GRADIENT_ZERO = (0.0,) * _GRADIENT_SUMS
+"""``D`` (9), ``G^v`` (9), ``G^a`` (9), ``sum x sign w``, ``sum x w``, ``max v_sig``."""
 
 # Columns of the table of the signal-speed pass (:func:`signal_gather_term`).
 _SIG_SOUND_SPEED = 0
@@ -114,6 +157,22 @@ reference), so the table's ``x`` and ``z`` columns are not read."""
 _EQUAL_ALPHA = 32
 """Flag of ``opt``: every particle has the same viscosity parameter (no switch), so
 ``alpha_ab = alpha_a`` and the neighbour's column is not read."""
+_PRESSURE_JUMP = 64
+"""Flag of ``opt`` (the ``"cullen_dehnen"`` switch with conduction): the conduction's signal
+speed takes the pressure jump less its linear part, ``dP = P_a - P_b - (grad P_a + grad P_b) /
+2 . r_ab`` (exact zero for a quadratic ``P``), so that it stays off in smooth flows (a steady
+vortex, a shear layer in pressure balance) and on at jumps (shocks, contact blips)."""
+
+# Columns of the table of the pressure-gradient pass (:func:`pressure_gather_term`).
+_PG_H = 0
+_PG_INV_H = 1
+_PG_GRADIENT_NORM = 2
+_PG_VOLUME = 3
+"""``V_a = m_a / rho_a``."""
+_PG_PRESSURE = 4
+_PRESSURE_COLUMNS = 5
+_PRESSURE_SUMS = 12
+_PRESSURE_ZERO = (0.0,) * _PRESSURE_SUMS
 
 
 @wide_vectors  # (8 lanes with AVX-512; measurements: docs/engine.md#wide-vectors-for-the-force-pass)
@@ -159,17 +218,104 @@ def force_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
         # (without a branch on the pair: alpha = 0 makes the viscous terms exact zeros)
         alpha_ab = (props[s, _COL_ALPHA] if opt & _EQUAL_ALPHA
                     else 0.5 * (props[s, _COL_ALPHA] + props[t, _COL_ALPHA]))
+        dP = props[s, _COL_PRESSURE] - props[t, _COL_PRESSURE]
+        if opt & _PRESSURE_JUMP:  # (the jump less its linear part: symmetric, as dP is)
+            cg = _COL_PRESSURE_GRADIENT
+            dP -= 0.5 * ((props[s, cg] + props[t, cg]) * dx + (props[s, cg + 1] + props[t, cg + 1]) * dy
+                         + (props[s, cg + 2] + props[t, cg + 2]) * dz)
         fv, heat, q = dissipation_pair(
             r, inv_r, vr, 0.5 * (F_a + F_b), props[s, _COL_MASS] * props[t, _COL_MASS],
             0.5 * (props[s, _COL_DENSITY] + props[t, _COL_DENSITY]), alpha_ab,
-            props[s, _COL_SOUND_SPEED] + props[t, _COL_SOUND_SPEED],
-            props[s, _COL_PRESSURE] - props[t, _COL_PRESSURE],
+            props[s, _COL_SOUND_SPEED] + props[t, _COL_SOUND_SPEED], dP,
             props[s, _COL_INTERNAL_ENERGY] - props[t, _COL_INTERNAL_ENERGY], par[0],
             opt & TERMS == DISSIPATIVE)
         sp += fv
     # (the order of _OUT_FORCE (3), _OUT_DY_DT, _OUT_VISCOUS_HEATING, _OUT_CONDUCTION)
     return (acc[0] - sp * dx, acc[1] - sp * dy, acc[2] - sp * dz, acc[3] + g_a * vr,
             acc[4] + heat, acc[5] + q)
+
+
+@nb.njit(inline="always")
+def pressure_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
+    """The sums of the linear-exact ``grad P`` (gather form): for ``a = s``, ``b = t``,
+    ``D_ij += V_b (r_b - r_a)_i (grad_a W_ab)_j`` (acc 0-8) and ``G^P_j += V_b (P_b - P_a)
+    (grad_a W_ab)_j`` (9-11); :func:`varsph.physics.dissipation.pressure_gradient` solves them."""
+    r = np.sqrt(r2)
+    inv_r = 1.0 / max(r, 1e-300)
+    fq = w_dwq_iq(r * props[s, _PG_INV_H], props[s, _PG_H] * inv_r, kid, d)[1]
+    f = props[s, _PG_GRADIENT_NORM] * fq * props[t, _PG_VOLUME]
+    gx = f * dx
+    gy = f * dy
+    gz = f * dz
+    dp = props[t, _PG_PRESSURE] - props[s, _PG_PRESSURE]
+    return (acc[0] - dx * gx, acc[1] - dx * gy, acc[2] - dx * gz,
+            acc[3] - dy * gx, acc[4] - dy * gy, acc[5] - dy * gz,
+            acc[6] - dz * gx, acc[7] - dz * gy, acc[8] - dz * gz,
+            acc[9] + dp * gx, acc[10] + dp * gy, acc[11] + dp * gz)
+
+
+@cache
+def _pressure_pass(kid: int, d: int):
+    """The compiled :func:`pressure_gather_term` pass."""
+    @nb.njit(cache=True, parallel=True, fastmath=FAST)
+    def run(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
+        gather_with(pressure_gather_term, _PRESSURE_ZERO, off, nbr, pos, length,
+                    inv_length, wrap, props, par, kid, d, 0, out, np.empty(0, dtype=np.bool_), nt)
+    return run
+
+
+@nb.njit(inline="always")
+def gradient_gather_term(s, t, dx, dy, dz, r2, props, par, kid, d, opt, acc):
+    """The sums of the Cullen-Dehnen indicator, gather form (:func:`varsph.engine.loops.gather_with`).
+
+    For ``a = s``, ``b = t``, ``grad_a W_ab = F(r, H_a) r_ab`` and ``V_b = m_b / rho_b``:
+    ``D_ij += V_b (r_b - r_a)_i (grad_a W)_j`` (acc 0-8), ``G^v_ij += V_b (v_b - v_a)_i
+    (grad_a W)_j`` (9-17), ``G^a_ij`` likewise for the accelerations (18-26), ``x_b sign(div
+    v_b) w`` (27) and ``x_b w`` (28) with ``w = w(r / H_a)`` the kernel's shape (the pair terms
+    of ``R_a``), and the maximum (29) of ``(c_a + c_b) / 2 - min(0, v_ab . e_ab)`` over
+    ``r < H_a``. Row-major 3 x 3 blocks (zero beyond ``d``). A read-only diagnostic pass: it
+    adds no force, so conservation is that of the force pass.
+    """
+    r = np.sqrt(r2)
+    inv_r = 1.0 / max(r, 1e-300)
+    w, fq = w_dwq_iq(r * props[s, _GR_INV_H], props[s, _GR_H] * inv_r, kid, d)
+    f = props[s, _GR_GRADIENT_NORM] * fq * props[t, _GR_VOLUME]  # V_b F(r, H_a)
+    gx = f * dx
+    gy = f * dy
+    gz = f * dz
+    cv = _GR_VELOCITY
+    ca = _GR_ACCELERATION
+    ux = props[t, cv] - props[s, cv]
+    uy = props[t, cv + 1] - props[s, cv + 1]
+    uz = props[t, cv + 2] - props[s, cv + 2]
+    ax = props[t, ca] - props[s, ca]
+    ay = props[t, ca + 1] - props[s, ca + 1]
+    az = props[t, ca + 2] - props[s, ca + 2]
+    wx = props[t, _GR_WEIGHT] * w
+    vr = -(ux * dx + uy * dy + uz * dz) * inv_r  # v_ab . e_ab
+    vs = 0.5 * (props[s, _GR_SOUND_SPEED] + props[t, _GR_SOUND_SPEED]) - min(0.0, vr)
+    inside = r2 < props[s, _GR_H] * props[s, _GR_H]
+    return (acc[0] - dx * gx, acc[1] - dx * gy, acc[2] - dx * gz,
+            acc[3] - dy * gx, acc[4] - dy * gy, acc[5] - dy * gz,
+            acc[6] - dz * gx, acc[7] - dz * gy, acc[8] - dz * gz,
+            acc[9] + ux * gx, acc[10] + ux * gy, acc[11] + ux * gz,
+            acc[12] + uy * gx, acc[13] + uy * gy, acc[14] + uy * gz,
+            acc[15] + uz * gx, acc[16] + uz * gy, acc[17] + uz * gz,
+            acc[18] + ax * gx, acc[19] + ax * gy, acc[20] + ax * gz,
+            acc[21] + ay * gx, acc[22] + ay * gy, acc[23] + ay * gz,
+            acc[24] + az * gx, acc[25] + az * gy, acc[26] + az * gz,
+            acc[27] + wx * props[t, _GR_SIGN], acc[28] + wx,
+            max(acc[29], vs if inside else 0.0))
+
+
+@cache
+def _gradient_pass(kid: int, d: int):
+    """The compiled :func:`gradient_gather_term` pass."""
+    @nb.njit(cache=True, parallel=True, fastmath=FAST)
+    def run(off, nbr, pos, length, inv_length, wrap, props, par, out, nt):
+        gather_with(gradient_gather_term, _GRADIENT_ZERO, off, nbr, pos, length,
+                    inv_length, wrap, props, par, kid, d, 0, out, np.empty(0, dtype=np.bool_), nt)
+    return run
 
 
 def _force_options(diss: Dissipation | None, x: np.ndarray, z: np.ndarray, masses: np.ndarray,
@@ -254,6 +400,12 @@ class Rates:
     """Per-particle viscous ``du/dt`` (never negative)."""
     conduction: np.ndarray | None = None
     """Per-particle ``du/dt`` from artificial conduction."""
+    alpha_loc: np.ndarray | None = None
+    """The Cullen-Dehnen ``alpha_loc`` (``None`` with the other switches)."""
+    ddiv_v_dt: np.ndarray | None = None
+    """``D_t div v`` [1/time^2] of the Cullen-Dehnen indicator (``None`` otherwise)."""
+    shear_limiter: np.ndarray | None = None
+    """The Cullen-Dehnen limiter ``xi`` in [0, 1] (``None`` otherwise)."""
 
     def particle_arrays(self) -> list[np.ndarray | None]:
         """The per-particle arrays, those of :attr:`smoothing` included (some may be the
@@ -393,17 +545,81 @@ class NewtonianFormulation(Formulation):
                         (_COL_ALPHA, alpha if diss is not None else np.zeros(n))]
         if opt & TERMS == DISSIPATIVE:
             columns += [(_COL_PRESSURE, P), (_COL_INTERNAL_ENERGY, u)]
+        width = _FORCE_COLUMNS
+        if diss is not None and diss.cullen_dehnen and opt & TERMS == DISSIPATIVE:
+            opt |= _PRESSURE_JUMP
+            width += 3
+            columns.append((_COL_PRESSURE_GRADIENT,
+                            self._pressure_gradient(domain, state, sm, masses / rho, P)))
         par = np.array([0.0 if diss is None else diss.alpha_u])
         thermo = Thermodynamics(density=rho, pressure=P, internal_energy=u, entropy=A,
                                 pressure_factor=Q, sound_speed=c)
-        return thermo, ForceTable(opt=opt, width=_FORCE_COLUMNS, columns=columns,
-                                  outputs=_FORCE_OUTPUTS, par=par)
+        outputs = _FORCE_OUTPUTS + (_CD_OUTPUTS if diss is not None and diss.cullen_dehnen else 0)
+        return thermo, ForceTable(opt=opt, width=width, columns=columns,
+                                  outputs=outputs, par=par)
+
+    def _pressure_gradient(self, domain: Domain, state: State, sm: Smoothing,
+                           volume: np.ndarray, P: np.ndarray) -> np.ndarray:
+        """Linear-exact ``grad P`` ``(N, d)`` [pressure/length] in particle order: a gather
+        pass (:func:`pressure_gather_term`) on the smoothing's lists, with the volumes
+        ``V = m / rho`` ``(N,)``."""
+        d = self.dimension
+        n = state.n
+        ih, cf = gradient_factors(sm.H, self.kernel.id, d)
+        props = np.empty((n, _PRESSURE_COLUMNS))
+        put_table(props, [(_PG_H, sm.H), (_PG_INV_H, ih), (_PG_GRADIENT_NORM, cf),
+                          (_PG_VOLUME, volume), (_PG_PRESSURE, P)], sm.order)
+        lists = sm.frame_lists(domain, state.positions)
+        sums = np.empty((n, _PRESSURE_SUMS))
+        _pressure_pass(self.kernel.id, d)(*lists.arrays(), props, np.zeros(1), sums, n_threads())
+        return scatter_rows(np.ascontiguousarray(pressure_gradient(sums, d)[:, :d]), sm.order)
 
     def run_force(self, lists: NeighbourLists, props: np.ndarray, par: np.ndarray,
                   out: np.ndarray, opt: int) -> None:
-        """The compiled :func:`force_gather_term` pass (:func:`_force_pass`)."""
+        """The compiled :func:`force_gather_term` pass (:func:`_force_pass`); with the
+        Cullen-Dehnen switch then the gradient pass on its accelerations
+        (:meth:`_cullen_dehnen`), whose results fill the outputs after the force pass's."""
         _force_pass(self.kernel.id, self.dimension, opt)(*lists.arrays(), props, par, out,
                                                            n_threads())
+        diss = self.dissipation
+        if diss is not None and diss.cullen_dehnen:
+            self._cullen_dehnen(lists, props, out, opt)
+
+    def _cullen_dehnen(self, lists: NeighbourLists, props: np.ndarray, out: np.ndarray,
+                       opt: int) -> None:
+        """The Cullen & Dehnen (2010) indicator in the sorted frame, from the force table
+        ``props`` and the force pass's sums in ``out`` (its first ``_FORCE_OUTPUTS`` columns):
+        a gather pass (:func:`gradient_gather_term`) over the velocities and the accelerations
+        ``a = (m dv/dt) / m``, then :func:`~varsph.physics.dissipation.cullen_dehnen_local`;
+        written to ``out[:, _OUT_ALPHA_LOC:_OUT_CD_SIGNAL + 1]``."""
+        d = self.dimension
+        kid = self.kernel.id
+        n = props.shape[0]
+        m = props[:, _COL_MASS]
+        g = np.zeros((n, _GRADIENT_COLUMNS))
+        g[:, _GR_H] = props[:, _COL_H]
+        g[:, _GR_INV_H] = props[:, _COL_INV_H]
+        g[:, _GR_GRADIENT_NORM] = props[:, _COL_GRADIENT_NORM]
+        g[:, _GR_VOLUME] = m / props[:, _COL_DENSITY]
+        xw = props[:, _COL_MASS if opt & _MASS_WEIGHTS else _COL_VOLUME_WEIGHT]
+        g[:, _GR_WEIGHT] = xw
+        g[:, _GR_SIGN] = np.sign(-out[:, _OUT_DY_DT])  # sign(div v), div v = -(1/y) dy/dt
+        g[:, _GR_SOUND_SPEED] = props[:, _COL_SOUND_SPEED]
+        g[:, _GR_VELOCITY:_GR_VELOCITY + 3] = props[:, _COL_VELOCITY:_COL_VELOCITY + 3]
+        g[:, _GR_ACCELERATION:_GR_ACCELERATION + d] = (out[:, _OUT_FORCE:_OUT_FORCE + d]
+                                                       / m[:, None])
+        sums = np.empty((n, _GRADIENT_SUMS))
+        _gradient_pass(kid, d)(*lists.arrays(), g, np.zeros(1), sums, n_threads())
+        w0 = float(w_dwq_iq(0.0, np.inf, kid, d)[0])  # the self term of R (r = 0)
+        R = ((sums[:, 27] + xw * g[:, _GR_SIGN] * w0) / (sums[:, 28] + xw * w0))
+        v_sig = np.maximum(sums[:, 29], g[:, _GR_SOUND_SPEED])  # (at least c_a: the self pair)
+        alpha_loc, div_v, ddiv, xi = cullen_dehnen_local(sums, R, v_sig, g[:, _GR_H],
+                                                         self.dissipation.alpha_max, d)
+        out[:, _OUT_ALPHA_LOC] = alpha_loc
+        out[:, _OUT_GRAD_DIV_V] = div_v
+        out[:, _OUT_DDIV_V_DT] = ddiv
+        out[:, _OUT_SHEAR_LIMITER] = xi
+        out[:, _OUT_CD_SIGNAL] = v_sig
 
     def end_force(self, state: State, x: np.ndarray, z: np.ndarray, sm: Smoothing,
                   density: Thermodynamics, sums: np.ndarray, t: float) -> Rates:
@@ -428,7 +644,15 @@ class NewtonianFormulation(Formulation):
             du_diss = rates.viscous_heating + rates.conduction
             rates.du_dt = du_ideal + du_diss
             rates.alpha = alpha
-            rates.dalpha_dt = diss.alpha_rate(alpha, div_v, sm.H, c)
+            if diss.cullen_dehnen:
+                # (copies: the carried arrays are permuted in place and must not overlap)
+                rates.alpha_loc = sums[:, _OUT_ALPHA_LOC].copy()
+                rates.ddiv_v_dt = sums[:, _OUT_DDIV_V_DT].copy()
+                rates.shear_limiter = sums[:, _OUT_SHEAR_LIMITER].copy()
+                rates.dalpha_dt = diss.cullen_dehnen_rate(alpha, rates.alpha_loc, sm.H, c,
+                                                          sums[:, _OUT_CD_SIGNAL])
+            else:
+                rates.dalpha_dt = diss.alpha_rate(alpha, div_v, sm.H, c)
             if self.thermal == "entropy":
                 # SPEC §7: dA/dt = (gamma - 1) / rho^(gamma - 1) du/dt|diss, where
                 # (gamma - 1) / rho^(gamma - 1) = A / u (ideal gas; no power computed)

@@ -334,6 +334,9 @@ class RelativisticFormulation(Formulation):
             # N(x) makes x a fixed point that converges only linearly (~30 smoothing passes).
             raise ConfigError("reference 'entropy_weighted' needs the entropy form (ideal flow); "
                               "with dissipation use 'base' or 'energy'")
+        if dissipation is not None and dissipation.cullen_dehnen:
+            raise ConfigError("switch = 'cullen_dehnen' is written for the Newtonian formulation; "
+                              "in special relativity use switch = true (Morris-Monaghan) or false")
         self.dissipation = dissipation
         if not (isinstance(dual_energy, int | float) and 0.0 <= dual_energy < 1.0):
             raise ConfigError(f"dual_energy must be a threshold in [0, 1), got {dual_energy!r}")

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from ..errors import ConfigError, unknown_name
-from ..physics.dissipation import Dissipation
+from ..physics.dissipation import Dissipation, switch_value
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..simulation import Simulation
@@ -21,10 +21,17 @@ COMMON: dict[str, tuple[Any, str]] = {
     "snapshots": (5, "number of snapshots after the initial one"),
     "alpha_min": (0.1, "viscosity switch: lower bound of alpha"),
     "alpha_max": (1.0, "viscosity switch: upper bound of alpha"),
-    "switch": (True, "evolve alpha with the Morris-Monaghan switch (false: alpha = alpha_max)"),
+    "switch": (True, "viscosity switch: true (Morris-Monaghan), false (alpha = alpha_max) or "
+                     "cullen_dehnen (Cullen & Dehnen 2010, Newtonian; docs/dissipation.md)"),
     "alpha_u": (1.0, "artificial conductivity parameter (0: off)"),
 }
-"""Parameters every problem accepts: name -> (default, description)."""
+"""Parameters every problem accepts: name -> (default, description). ``switch`` also takes
+``"cullen_dehnen"`` (:data:`varsph.physics.dissipation.SWITCHES`; read by
+:func:`~varsph.physics.dissipation.switch_value`)."""
+
+_COERCE: dict[str, Callable[[Any], Any]] = {"switch": switch_value}
+"""Parameters read by their own function instead of by their default's type: ``switch`` is
+``true``/``false`` or the name of a switch."""
 
 
 def check_common(p: dict[str, Any], positive: tuple[str, ...] = (),
@@ -54,7 +61,10 @@ def dissipation_from(p: dict[str, Any]) -> Dissipation | None:
 
 
 def coerce(name: str, value: Any, default: Any) -> Any:
-    """Convert ``value`` to the type of ``default`` or raise :class:`ConfigError`."""
+    """Convert ``value`` to the type of ``default`` (or by the parameter's own reader,
+    ``_COERCE``) or raise :class:`ConfigError`."""
+    if name.rpartition(".")[2] in _COERCE:
+        return _COERCE[name.rpartition(".")[2]](value)
     kind = type(default)
     if default is None:  # optional number ("auto"/None keeps the default)
         if value is None or (isinstance(value, str) and value.strip().lower() in ("auto", "none")):
