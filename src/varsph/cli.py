@@ -237,11 +237,14 @@ def _cmd_glass(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .validate import run_validation  # (start-up time: see the imports above)
+    from .validate import publish, run_validation  # (start-up time: see the imports above)
 
-    mode = "full" if args.full else "quick"
-    report = run_validation(args.problems, mode, args.out,
-                            progress=None if args.quiet else (lambda msg: print(msg, flush=True)))
+    say = None if args.quiet else (lambda msg: print(msg, flush=True))
+    if args.publish:
+        report = publish(args.out or "docs", args.problems, progress=say)
+    else:
+        mode = "full" if args.full else "quick"
+        report = run_validation(args.problems, mode, args.out or "validation", progress=say)
     if not args.quiet:
         print(f"wrote {report}")
     return 0
@@ -363,7 +366,12 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true", help="small resolutions, minutes on 2 cores (default)")
     g.add_argument("--full", action="store_true", help="large resolutions, may take hours")
-    p.add_argument("--out", default="validation", help="output folder for report.md and figures")
+    g.add_argument("--publish", action="store_true",
+                   help="the accuracy tables (every weight, three resolutions, fitted orders) "
+                        "written to OUT/accuracy.md (default OUT: docs), figures in OUT/accuracy/")
+    p.add_argument("--out", default=None,
+                   help="output folder for report.md and figures (default: validation; "
+                        "with --publish: docs)")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_validate)
     p = sub.add_parser("bench", help="time a full 3-D Newtonian step, or SR steps (--regime sr): table, JSON")

@@ -53,6 +53,8 @@ class Section:
     tables: list[tuple[str, list[dict[str, Any]]]] = field(default_factory=list)
     figures: list[Path] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    curves: tuple[list[int], dict[str, list[float]]] | None = None
+    """A study's resolutions and its error curves by label (:func:`run_study`)."""
 
 
 def fitted_order(n_eff: list[float], errors: list[float]) -> float:
@@ -635,15 +637,192 @@ VALIDATORS: dict[str, Callable[[str, Path], Section]] = {
 }
 
 
+# ----------------------------------------------------------------------------- publish
+@dataclass
+class Study:
+    """A resolution study of one problem for every reference weight (:func:`publish`).
+
+    ``build(weight, n)`` builds the run at resolution ``n``, ``measure(sim)`` gives its errors
+    ``{name: L1}``; ``n_eff(n)`` is the particle count per unit length the orders are fitted
+    against."""
+
+    title: str
+    problem: str
+    resolutions: list[int]
+    weights: list[str]
+    build: Callable[[str, int], Any]
+    measure: Callable[[Any], dict[str, float]]
+    n_eff: Callable[[int], float] = float
+    t_end: Callable[[Any], float] | None = None
+    note: str = ""
+
+
+def _gresho_l1(sim) -> dict[str, float]:
+    """Gresho's L1(v_phi): volume-weighted over every particle (``l1_vphi``) and per particle
+    over ``0.02 < r < 0.6`` (as SWIFT's convergence scripts measure it)."""
+    r, vphi = azimuthal_velocity(sim)
+    sel = (r > 0.02) & (r < 0.6)
+    return {"L1(v_phi)": l1_vphi(sim),
+            "L1(v_phi) 0.02<r<0.6": float(np.mean(np.abs(vphi[sel] - gresho_velocity(r[sel]))))}
+
+
+def _acoustic_l1(sim) -> dict[str, float]:
+    """``L1(v) / A`` of the acoustic wave at its run time, by particle id."""
+    t = sim.state.time
+    x0 = sim.reference_positions[sim.ids, 0]
+    A = sim.parameters["amplitude"]
+    v_ex = A * np.sin(2 * np.pi * x0) * np.sin(2 * np.pi * t)
+    V = sim.state.amounts / sim.rates().density
+    return {"L1(v)/A": float(np.sum(V * np.abs(sim.state.momenta[:, 0] - v_ex)) / np.sum(V)) / A}
+
+
+def _sr_l1(sim) -> dict[str, float]:
+    err = sr_l1_errors(sim)
+    return {"L1(rho)": err["rho"], "L1(v)": err["v"], "L1(P)": err["P"]}
+
+
+def _sod_l1(sim) -> dict[str, float]:
+    err = l1_errors(sim)
+    return {"L1(rho)": err["rho"], "L1(v)": err["v"], "L1(P)": err["P"]}
+
+
+def _get(name: str, **params):
+    return problems.get(name).build(**params)
+
+
+_TORO_123 = {"rho_left": 1.0, "v_left": -2.0, "P_left": 0.4, "rho_right": 1.0, "v_right": 2.0,
+             "P_right": 0.4, "t_end": 0.15}
+_RZP = {"rho_left": 1.0, "vx_left": 0.5, "P_left": 1.0, "rho_right": 0.125, "P_right": 0.1}
+
+
+STUDIES: dict[str, Study] = {
+    "shock_tube": Study(
+        "shock_tube: Sod (M4, open ends, t = 0.2)", "shock_tube", [200, 400, 800],
+        ["mass", "number", "entropy", "energy"],
+        lambda w, n: _get("shock_tube", n_left=n, reference=w), _sod_l1,
+        n_eff=lambda n: 2.0 * n,
+        note="L1 over the tube [0, 1] weighted by V = m / rho; orders against the particles per "
+             "unit length of the left state."),
+    "acoustic_wave": Study(
+        "acoustic_wave (1-D, M4, amplitude 1e-4, a quarter period)", "acoustic_wave",
+        [32, 64, 128], ["mass", "number", "entropy", "energy"],
+        lambda w, n: _get("acoustic_wave", n=n, reference=w), _acoustic_l1,
+        t_end=lambda sim: 0.25),
+    "gresho": Study(
+        "gresho (2-D, M4, hexagonal lattice, no viscosity, t = 1)", "gresho", [24, 32, 48],
+        ["mass", "number", "entropy", "energy"],
+        lambda w, n: _get("gresho", n=n, reference=w), _gresho_l1),
+    "sr_shock_tube": Study(
+        "sr_shock_tube: Marti-Muller 1 (M4, SR viscosity, open ends, t = 0.4)", "sr_shock_tube",
+        [250, 500, 1000], ["base", "energy"],
+        lambda w, n: _get("sr_shock_tube", n_left=n, reference=w), _sr_l1,
+        note="The weight entropy_weighted needs ideal flow (the entropy form): it is not run "
+             "with viscosity."),
+    "toro_123": Study(
+        "shock_tube: Toro's 123 problem (rho 1, v -2 / +2, P 0.4, M4, open ends, t = 0.15)",
+        "shock_tube", [200, 400, 800], ["mass", "number", "entropy", "energy"],
+        lambda w, n: _get("shock_tube", n_left=n, reference=w, **_TORO_123), _sod_l1,
+        n_eff=lambda n: 2.0 * n,
+        note="Two rarefactions with a near vacuum (rho 0.0219) between them, through the open "
+             "ends (the mirrored tube's walls make it a different problem: L1(rho) 0.62 at "
+             "n_left = 400)."),
+    "sr_bulk_motion": Study(
+        "sr_shock_tube with bulk motion (Rezzolla, Zanotti & Pons 2003: rho 1 / 0.125, P 1 / "
+        "0.1, vx 0.5 / 0; M4, SR viscosity, open ends, t = 0.4)", "sr_shock_tube",
+        [200, 400, 800], ["base", "energy"],
+        lambda w, n: _get("sr_shock_tube", n_left=n, reference=w, **_RZP),
+        lambda sim: {**_sr_l1(sim), "L1(rho) |x-0.5|<=0.4": _sr_l1_window(
+            sim, np.abs(sim.state.positions[:, 0] - 0.5) <= 0.4)},
+        note="The mirrored tube's wall starts a rarefaction into the moving state at t = 0 "
+             "(L1(rho) 0.16 over |x - 0.5| <= 0.4 at n_left = 800)."),
+}
+"""What ``varsph validate --publish`` measures: one table per problem, every weight, three
+resolutions and the fitted orders (issue "accuracy", item 5)."""
+
+
+def run_study(study: Study, resolutions: list[int] | None = None,
+              progress: Callable[[str], None] | None = None) -> Section:
+    """Run ``study`` (at ``resolutions``, default its own) and return its section: one row per
+    weight and resolution, then one row of fitted orders per weight, and a convergence figure
+    (added by :func:`publish`)."""
+    res = list(resolutions or study.resolutions)
+    sec = Section(study.title)
+    rows: list[dict[str, Any]] = []
+    curves: dict[str, list[float]] = {}
+    for w in study.weights:
+        errs: list[dict[str, float]] = []
+        for n in res:
+            t0 = time.perf_counter()
+            sim = study.build(w, n)
+            t_end = study.t_end(sim) if study.t_end else sim.parameters["t_end"]
+            sim.run(t_end, snapshots=0, diagnostics_every=10)
+            e = study.measure(sim)
+            errs.append(e)
+            rows.append({"weight": w, "n": n, **e, **_drifts(sim),
+                         "wall s": time.perf_counter() - t0})
+            if progress:
+                progress(f"{study.problem} {w} n={n}: " + ", ".join(f"{k} {v:.3e}"
+                                                                   for k, v in e.items()))
+        if len(res) > 1:
+            n_eff = [study.n_eff(n) for n in res]
+            rows.append({"weight": w, "n": "order",
+                         **{k: fitted_order(n_eff, [e[k] for e in errs]) for k in errs[0]}})
+        first = next(iter(errs[0]))
+        curves[f"{first}, {w}"] = [e[first] for e in errs]
+    sec.tables.append((f"L1 errors at {len(res)} resolutions and the fitted orders", rows))
+    if study.note:
+        sec.notes.append(study.note)
+    sec.curves = (res, curves)
+    return sec
+
+
+def publish(out: str | Path = "docs", names: list[str] | None = None, quick: bool = False,
+            progress: Callable[[str], None] | None = None) -> Path:
+    """``varsph validate --publish``: the accuracy tables of :data:`STUDIES` (``names``,
+    default all; ``quick``: the two smallest resolutions) written to ``out/accuracy.md`` with
+    their figures in ``out/accuracy/``; returns the Markdown file's path."""
+    import platform
+
+    import numba
+
+    names = list(names) if names else list(STUDIES)
+    for n in names:
+        if n not in STUDIES:
+            raise unknown_name("problem to publish", n, STUDIES)
+    out = Path(out)
+    figs = out / "accuracy"
+    figs.mkdir(parents=True, exist_ok=True)
+    sections = []
+    for n in names:
+        st = STUDIES[n]
+        sec = run_study(st, st.resolutions[:2] if quick else None, progress)
+        res, curves = sec.curves
+        sec.figures.append(_convergence_figure(figs / f"{n}_convergence.png", st.title, res,
+                                               curves))
+        sections.append(sec)
+    path = out / "accuracy.md"
+    head = ["# Accuracy", "",
+            "L1 errors against the exact solutions at three resolutions and their fitted "
+            "orders, for every reference weight. Written by `varsph validate --publish` "
+            f"(varsph {__version__}, numba {numba.__version__}, numpy {np.__version__}, "
+            f"Python {platform.python_version()}, {platform.machine()}, "
+            f"{time.strftime('%Y-%m-%d')}); "
+            "the tests assert bounds at the smallest resolutions (tests/test_accuracy.py).", ""]
+    write_report(sections, path, "publish", head=head, figure_dir=figs.name)
+    return path
+
+
 def _fmt(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.3e}" if (v != 0 and (abs(v) < 1e-2 or abs(v) >= 1e4)) else f"{v:.4g}"
     return str(v)
 
 
-def write_report(sections: list[Section], path: Path, mode: str) -> Path:
-    """Write the Markdown report with one table per section and its figures."""
-    lines = [f"# varsph validation report ({mode})", "", f"varsph {__version__}", ""]
+def write_report(sections: list[Section], path: Path, mode: str, head: list[str] | None = None,
+                 figure_dir: str = "") -> Path:
+    """Write the Markdown report with one table per section and its figures (``head``: the
+    lines it starts with; ``figure_dir``: the figures' folder relative to ``path``)."""
+    lines = head or [f"# varsph validation report ({mode})", "", f"varsph {__version__}", ""]
     for sec in sections:
         lines += [f"## {sec.title}", ""]
         for caption, rows in sec.tables:
@@ -657,7 +836,8 @@ def write_report(sections: list[Section], path: Path, mode: str) -> Path:
             lines.append("")
         lines += sec.notes + [""] if sec.notes else []
         for fig in sec.figures:
-            lines += [f"![{fig.stem}]({fig.name})", ""]
+            rel = f"{figure_dir}/{fig.name}" if figure_dir else fig.name
+            lines += [f"![{fig.stem}]({rel})", ""]
     path.write_text("\n".join(lines))
     return path
 
