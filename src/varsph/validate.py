@@ -666,7 +666,7 @@ def _gresho_l1(sim) -> dict[str, float]:
             "L1(v_phi) 0.02<r<0.6": float(np.mean(np.abs(vphi[sel] - gresho_velocity(r[sel]))))}
 
 
-def _acoustic_l1(sim) -> dict[str, float]:
+def acoustic_wave_l1(sim) -> dict[str, float]:
     """``L1(v) / A`` of the acoustic wave at its run time, by particle id."""
     t = sim.state.time
     x0 = sim.reference_positions[sim.ids, 0]
@@ -706,7 +706,7 @@ STUDIES: dict[str, Study] = {
     "acoustic_wave": Study(
         "acoustic_wave (1-D, M4, amplitude 1e-4, a quarter period)", "acoustic_wave",
         [32, 64, 128], ["mass", "number", "entropy", "energy"],
-        lambda w, n: _get("acoustic_wave", n=n, reference=w), _acoustic_l1,
+        lambda w, n: _get("acoustic_wave", n=n, reference=w), acoustic_wave_l1,
         t_end=lambda sim: 0.25),
     "gresho": Study(
         "gresho (2-D, M4, hexagonal lattice, no viscosity, t = 1)", "gresho", [24, 32, 48],
