@@ -18,7 +18,6 @@ import pytest
 import varsph
 from varsph.boundaries import OpenBoundary
 from varsph.errors import ConfigError, StateError
-from varsph.exact import sr_riemann_solution
 from varsph.problems import shock_tube, sr_shock_tube
 from varsph.state import State
 
@@ -34,13 +33,9 @@ def _quiet_build(name, **params):
 
 
 def _rzp_l1(sim):
-    r = sim.rates()
+    """L1(rho) over |x - 0.5| <= 0.4 (the issue's window)."""
     x = sim.state.positions[:, 0]
-    sel = np.abs(x - 0.5) <= 0.4
-    sol = sr_riemann_solution(x[sel], sim.state.time, 1.0, 0.5, 0.0, 1.0, 0.125, 0.0, 0.0, 0.1,
-                              5.0 / 3.0, x0=0.5)
-    V = sim.state.amounts[sel] / r.N[sel]
-    return float(np.sum(V * np.abs(r.n[sel] - sol["density"])) / np.sum(V))
+    return sr_shock_tube.l1_errors(sim, np.abs(x - 0.5) <= 0.4)["rho"]
 
 
 @pytest.mark.parametrize("name, params", [

@@ -27,7 +27,6 @@ from .exact import (
     gubser_ideal,
     sedov_shock_radius,
     sedov_solution,
-    sr_riemann_solution,
 )
 from .formulations.milne import HBARC
 from .freezeout import SwitchingSurface, compare_with_gubser, freeze_out
@@ -80,6 +79,14 @@ def _drifts(sim) -> dict[str, float]:
             and not sim.domain.periodic.any():
         out["ang. mom. drift"] = sim.log.max_drift("angular_momentum_drift")
     return out
+
+
+def _save_figure(fig, sec: Section, path: Path) -> None:
+    """Lay out ``fig``, write it to ``path`` (110 dpi), close it and list it in ``sec``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    sec.figures.append(path)
 
 
 def _convergence_figure(path: Path, title: str, n_eff, series: dict[str, list[float]]) -> Path:
@@ -164,10 +171,7 @@ def validate_shock_tube(mode: str, out: Path) -> Section:
         ax.set_ylabel(name)
     axes[0].legend()
     fig.suptitle(f"Sod, n_left = {last.parameters['n_left']}, t = {last.state.time:.3g}")
-    fig.tight_layout()
-    sec.figures.append(out / "shock_tube_profiles.png")
-    fig.savefig(sec.figures[-1], dpi=110)
-    plt.close(fig)
+    _save_figure(fig, sec, out / "shock_tube_profiles.png")
     sec.figures.append(_convergence_figure(out / "shock_tube_convergence.png", "Sod", n_eff,
                                            {k: [r[k] for r in rows[:-1]] for k in order}))
     return sec
@@ -227,10 +231,7 @@ def validate_sedov(mode: str, out: Path) -> Section:
         ax.set_ylabel("density")
         ax.set_title(f"Sedov {d}-D, n = {sim.parameters['n']}, t = {sim.state.time:.3g}")
         ax.legend()
-        fig.tight_layout()
-        sec.figures.append(out / f"sedov_{d}d_profile.png")
-        fig.savefig(sec.figures[-1], dpi=110)
-        plt.close(fig)
+        _save_figure(fig, sec, out / f"sedov_{d}d_profile.png")
     return sec
 
 
@@ -260,10 +261,7 @@ def validate_gresho(mode: str, out: Path) -> Section:
     ax.set_xlim(0, 0.7)
     ax.set_title(f"Gresho, n = {last.parameters['n']}, t = {last.state.time:.3g}")
     ax.legend()
-    fig.tight_layout()
-    sec.figures.append(out / "gresho_profile.png")
-    fig.savefig(sec.figures[-1], dpi=110)
-    plt.close(fig)
+    _save_figure(fig, sec, out / "gresho_profile.png")
     sec.figures.append(_convergence_figure(out / "gresho_convergence.png", "Gresho", res,
                                            {"L1(v_phi)": [r["L1(v_phi)"] for r in rows[:-1]]}))
     return sec
@@ -288,10 +286,7 @@ def validate_kelvin_helmholtz(mode: str, out: Path) -> Section:
     ax.set_ylabel("mode amplitude")
     ax.set_title(f"Kelvin-Helmholtz growth, n = {n}")
     ax.legend()
-    fig.tight_layout()
-    sec.figures.append(out / "kelvin_helmholtz_growth.png")
-    fig.savefig(sec.figures[-1], dpi=110)
-    plt.close(fig)
+    _save_figure(fig, sec, out / "kelvin_helmholtz_growth.png")
     sec.tables.append(("Mode amplitude (linear growth time of the set-up ~1.06)", rows))
     return sec
 
@@ -318,10 +313,7 @@ def validate_square(mode: str, out: Path) -> Section:
         fig.colorbar(sc, ax=ax)
         ax.set_aspect("equal")
         ax.set_title(f"{ref}: pressure")
-    fig.tight_layout()
-    sec.figures.append(out / "square_pressure.png")
-    fig.savefig(sec.figures[-1], dpi=110)
-    plt.close(fig)
+    _save_figure(fig, sec, out / "square_pressure.png")
     return sec
 
 
@@ -352,18 +344,6 @@ def _sr_tube_run(**params):
            "L1(v)": err["v"], "L1(P)": err["P"], "shell peak": shell_peak(sim), **_drifts(sim),
            "steps": sim.state.step, "wall s": time.perf_counter() - t0}
     return sim, row
-
-
-def _sr_l1_window(sim, sel: np.ndarray) -> float:
-    """``L1(rho)`` of an SR tube over the particles ``sel`` (weights ``V = nu / N``)."""
-    r = sim.rates()
-    p = sim.parameters
-    left = (p["rho_left"], p["vx_left"], p["vt_left"], p["P_left"])
-    right = (p["rho_right"], p["vx_right"], p["vt_right"], p["P_right"])
-    sol = sr_riemann_solution(sim.state.positions[sel, 0], sim.state.time, *left, *right,
-                              p["gamma"], x0=p["x0"])
-    V = sim.state.amounts[sel] / r.N[sel]
-    return float(np.sum(V * np.abs(r.n[sel] - sol["density"])) / np.sum(V))
 
 
 def _sr_tube_figure(sim, path: Path, title: str) -> Path:
@@ -420,7 +400,7 @@ def validate_sr_shock_tube(mode: str, out: Path) -> Section:
             last, row = _sr_tube_run(n_left=nl, boundary=boundary, **rzp)
         row.pop("shell peak")
         x = last.state.positions[:, 0]
-        row["L1(rho) |x-0.5|<=0.4"] = _sr_l1_window(last, np.abs(x - 0.5) <= 0.4)
+        row["L1(rho) |x-0.5|<=0.4"] = sr_l1_errors(last, np.abs(x - 0.5) <= 0.4)["rho"]
         rows3.append({"boundary": boundary, **row})
         if boundary == "open" and nl == 800:
             rzp_sim = last
@@ -502,10 +482,7 @@ def validate_bjorken(mode: str, out: Path) -> Section:
     ax.set_ylabel("T [GeV]")
     ax.set_title("Bjorken flow: T(tau)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    sec.figures.append(out / "bjorken_T_tau.png")
-    fig.savefig(sec.figures[-1], dpi=110)
-    plt.close(fig)
+    _save_figure(fig, sec, out / "bjorken_T_tau.png")
     sec.tables.append(("Lattice against the exact cooling (bounds: 1e-12, 1e-3, 1e-3)", rows))
     return sec
 
@@ -559,10 +536,7 @@ def validate_gubser(mode: str, out: Path) -> Section:
         ax.set_xlim(-3.2, 3.2)
     axes[0].legend(fontsize=7)
     fig.suptitle("Ideal Gubser flow along y = 0 (lines: exact)")
-    fig.tight_layout()
-    sec.figures.append(out / "gubser_profiles.png")
-    fig.savefig(sec.figures[-1], dpi=110)
-    plt.close(fig)
+    _save_figure(fig, sec, out / "gubser_profiles.png")
     return sec
 
 
@@ -614,10 +588,7 @@ def validate_freezeout(mode: str, out: Path) -> Section:
     axes[1].set_ylabel("pi+ spectrum / analytic - 1")
     axes[1].legend(fontsize=7)
     fig.suptitle("Freeze-out of ideal Gubser flow at T_sw = 0.150 GeV")
-    fig.tight_layout()
-    sec.figures.append(out / "freezeout.png")
-    fig.savefig(sec.figures[-1], dpi=110)
-    plt.close(fig)
+    _save_figure(fig, sec, out / "freezeout.png")
     return sec
 
 
@@ -731,8 +702,8 @@ STUDIES: dict[str, Study] = {
         "0.1, vx 0.5 / 0; M4, SR viscosity, open ends, t = 0.4)", "sr_shock_tube",
         [200, 400, 800], ["base", "energy"],
         lambda w, n: _get("sr_shock_tube", n_left=n, reference=w, **_RZP),
-        lambda sim: {**_sr_l1(sim), "L1(rho) |x-0.5|<=0.4": _sr_l1_window(
-            sim, np.abs(sim.state.positions[:, 0] - 0.5) <= 0.4)},
+        lambda sim: {**_sr_l1(sim), "L1(rho) |x-0.5|<=0.4": sr_l1_errors(
+            sim, np.abs(sim.state.positions[:, 0] - 0.5) <= 0.4)["rho"]},
         note="The mirrored tube's wall starts a rarefaction into the moving state at t = 0 "
              "(L1(rho) 0.16 over |x - 0.5| <= 0.4 at n_left = 800)."),
 }

@@ -32,10 +32,18 @@ from typing import Any
 
 import numpy as np
 
+from ..engine.evaluation import default_eta
+from ..engine.kernels import Kernel
 from ..errors import ConfigError
 
 BOUNDARIES = ("open", "mirrored")
 """The ends of a tube (``boundary``)."""
+
+BOUNDARY_PARAMETER: tuple[str, str] = (
+    "open", "tube ends: open (zones of held particles keep the far-field states: the "
+            "infinite-tube Riemann problem for any velocities) or mirrored (the periodic box "
+            "[0, 2) with the mirror image: reflecting walls)")
+"""The tubes' ``boundary`` parameter: ``(default, description)``."""
 
 ZONE_SUPPORTS = 2.6
 """Depth of a held zone in support radii ``H`` of its state (beyond what inflow uses up)."""
@@ -52,6 +60,22 @@ def check_boundary(p: dict[str, Any]) -> str:
     if b not in BOUNDARIES:
         raise ConfigError(f"boundary must be one of {', '.join(BOUNDARIES)}, got {b!r}")
     return b
+
+
+def support_radius(p: dict[str, Any], d: int, volume: float) -> float:
+    """The support radius ``H = eta V^(1/d)`` of a state whose particles have the volume ``V``
+    each (``eta``: ``p["eta"]`` or the kernel's default), for its zone's depth."""
+    eta = default_eta(Kernel(p["kernel"], d)) if p["eta"] is None else p["eta"]
+    return eta * volume ** (1.0 / d)
+
+
+def tube_box(boundary: str, width: np.ndarray) -> tuple[np.ndarray, bool | list[bool]]:
+    """``(box, periodic)`` of the tube's domain, ``width`` the ``(d - 1,)`` widths across:
+    the periodic box ``[0, 2) x width`` (mirrored), or the x axis open and periodic across."""
+    d = width.size + 1
+    if boundary == "mirrored":
+        return np.concatenate([[2.0], width]), True
+    return np.array([[0.0] * d, [1.0, *width]]), [False] + [True] * (d - 1)
 
 
 def zone_width(H: float, inflow: float, t_end: float) -> float:

@@ -40,20 +40,21 @@ from typing import Any
 import numpy as np
 
 from ..boundaries import OpenBoundary
-from ..engine.evaluation import default_eta
 from ..engine.geometry import Domain
-from ..engine.kernels import Kernel
 from ..errors import ConfigError
 from ..exact import riemann_solution, riemann_star
 from ..ics.glass import glass, relax, tile
 from ..simulation import Simulation
 from ._base import Problem, check_common, dissipation_from
 from ._tube import (
+    BOUNDARY_PARAMETER,
     Validity,
     check_boundary,
     lattice,
     mask_outside,
     segments,
+    support_radius,
+    tube_box,
     valid_interval,
     warn_if_reached,
     zone_width,
@@ -69,9 +70,7 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "gamma": (1.4, "adiabatic index"),
     "x0": (0.5, "interface position in the tube [0, 1]"),
     "t_end": (0.2, "end time"),
-    "boundary": ("open", "tube ends: open (zones of held particles keep the far-field states: "
-                         "the infinite-tube Riemann problem for any velocities) or mirrored "
-                         "(the periodic box [0, 2) with the mirror image: reflecting walls)"),
+    "boundary": BOUNDARY_PARAMETER,
     "n_left": (400, "particles along x in the left state [0, x0)"),
     "dimension": (1, "1 (tube) or 2/3 (slab periodic across)"),
     "layers": (8, "2-D/3-D: lattice rows across the slab on the low-density side"),
@@ -155,8 +154,8 @@ def build(p: dict[str, Any]) -> Simulation:
         m = rl * dxl * area_l
         left_x, right_x = dxl, m / (rr * area_r)
     _points((1.0 - x0) / right_x, "along x in the right state")
-    H = _support(p, d, left_x * area_l, right_x * area_r)
-    zones = (zone_width(H[0], p["v_left"], p["t_end"]), zone_width(H[1], -p["v_right"], p["t_end"]))
+    zones = (zone_width(support_radius(p, d, left_x * area_l), p["v_left"], p["t_end"]),
+             zone_width(support_radius(p, d, right_x * area_r), -p["v_right"], p["t_end"]))
     segs = segments(x0, left_x, right_x, p["boundary"], zones)
     lattices = [lattice(seg) for seg in segs]
     cross = {"left": cross_l, "right": cross_r}
@@ -183,13 +182,6 @@ def build(p: dict[str, Any]) -> Simulation:
                        np.concatenate(held), width)
 
 
-def _support(p: dict[str, Any], d: int, vol_left: float, vol_right: float) -> tuple[float, float]:
-    """The support radius ``H = eta (V)^(1/d)`` of each state for its volume per particle
-    ``V`` (the depth of its held zone, :func:`~varsph.problems._tube.zone_width`)."""
-    eta = default_eta(Kernel(p["kernel"], d)) if p["eta"] is None else p["eta"]
-    return eta * vol_left ** (1.0 / d), eta * vol_right ** (1.0 / d)
-
-
 def _simulation(p: dict[str, Any], pos: np.ndarray, vel: np.ndarray, m: float, u: np.ndarray,
                 held: np.ndarray, width: np.ndarray) -> Simulation:
     """The tube's simulation: the mirrored tube in the periodic box ``[0, 2)`` (periodic
@@ -198,11 +190,7 @@ def _simulation(p: dict[str, Any], pos: np.ndarray, vel: np.ndarray, m: float, u
     d = pos.shape[1]
     # (the layout is valid: say now whether a wave reaches an end before t_end)
     warn_if_reached(tube_validity(p), p["t_end"], p["boundary"], "shock_tube", stacklevel=5)
-    if p["boundary"] == "mirrored":
-        box, periodic = np.concatenate([[2.0], width]), True
-    else:
-        box = np.array([[0.0] * d, [1.0, *width]])
-        periodic = [False] + [True] * (d - 1)
+    box, periodic = tube_box(p["boundary"], width)
     sim = Simulation.from_arrays(pos, vel, m, u, dimension=d, box=box, periodic=periodic,
                                  kernel=p["kernel"], reference=p["reference"], gamma=p["gamma"],
                                  eta=p["eta"], courant=p["courant"],
@@ -259,10 +247,10 @@ def _build_glass(p: dict[str, Any]) -> Simulation:
     if mirrored:
         held = np.zeros(len(left) + len(right), dtype=bool)
     else:  # the open tube: each glass continued past its end (periodic) and cut to its zone
-        H = _support(p, d, dxl**d, dxr**d)
-        left = _continue(left, 2.0 * x0, -zone_width(H[0], p["v_left"], p["t_end"]), x0)
-        right = _continue(right, 2.0 * (1.0 - x0), x0,
-                          1.0 + zone_width(H[1], -p["v_right"], p["t_end"]))
+        W_l = zone_width(support_radius(p, d, dxl**d), p["v_left"], p["t_end"])
+        W_r = zone_width(support_radius(p, d, dxr**d), -p["v_right"], p["t_end"])
+        left = _continue(left, 2.0 * x0, -W_l, x0)
+        right = _continue(right, 2.0 * (1.0 - x0), x0, 1.0 + W_r)
         x = np.concatenate([left[:, 0], right[:, 0]])
         held = (x < 0.0) | (x >= 1.0)
     pos = np.concatenate([left, right])

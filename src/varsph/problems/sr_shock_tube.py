@@ -20,18 +20,19 @@ from typing import Any
 import numpy as np
 
 from ..boundaries import OpenBoundary
-from ..engine.evaluation import default_eta
-from ..engine.kernels import Kernel
 from ..errors import ConfigError
 from ..exact import sr_riemann_solution, sr_riemann_star
 from ..simulation import Simulation
 from ._base import Problem, check_common, dissipation_from
 from ._tube import (
+    BOUNDARY_PARAMETER,
     Validity,
     check_boundary,
     lattice,
     mask_outside,
     segments,
+    support_radius,
+    tube_box,
     valid_interval,
     warn_if_reached,
     zone_width,
@@ -60,9 +61,7 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     **SR_COMMON,
     "x0": (0.5, "interface position in the tube [0, 1]"),
     "t_end": (0.4, "end time"),
-    "boundary": ("open", "tube ends: open (zones of held particles keep the far-field states: "
-                         "the infinite-tube Riemann problem for any velocities) or mirrored "
-                         "(the periodic box [0, 2) with the mirror image: reflecting walls)"),
+    "boundary": BOUNDARY_PARAMETER,
     "n_left": (1000, "particles along x in the left state [0, x0)"),
     "dimension": (1, "1 (tube) or 2 (slab periodic across; carries the transverse velocity)"),
     "layers": (8, "2-D: lattice rows across the slab on the low-density side"),
@@ -138,8 +137,7 @@ def tube(p: dict[str, Any], left: tuple[float, float, float, float],
         nu = NL * dxl * dyl
         spacing = {"left": (dxl, cl), "right": (nu / (NR * dyr), cr)}
         vol = {"left": dxl * dyl, "right": nu / NR}
-    eta = default_eta(Kernel(p["kernel"], d)) if p["eta"] is None else p["eta"]
-    H = {side: eta * v ** (1.0 / d) for side, v in vol.items()}
+    H = {side: support_radius(p, d, v) for side, v in vol.items()}
     zones = (zone_width(H["left"], left[1], p["t_end"]),
              zone_width(H["right"], -right[1], p["t_end"]))
     segs = segments(x0, spacing["left"][0], spacing["right"][0], boundary, zones)
@@ -164,11 +162,7 @@ def tube(p: dict[str, Any], left: tuple[float, float, float, float],
         vel.append(vb)
         K.append(np.full(n, P / rho**g))  # P = K n^Gamma (SPEC §6.1)
         held.append(np.full(n, seg.held))
-    if boundary == "mirrored":
-        box, periodic = np.concatenate([[2.0], width]), True
-    else:  # (the x axis open; the box gives the periodic width across)
-        box = np.array([[0.0] * d, [1.0, *width]])
-        periodic = [False] + [True] * (d - 1)
+    box, periodic = tube_box(boundary, width)
     vel = np.concatenate(vel)
     sim = Simulation.from_primitives(
         np.concatenate(pos), vel, nu, dimension=d, K=np.concatenate(K), box=box,
@@ -244,16 +238,15 @@ def exact_tube(p: dict[str, Any], x: np.ndarray, t: float) -> dict[str, np.ndarr
     return mask_outside(out, xm, tube_validity(p).interval(t))
 
 
-exact_mirrored = exact_tube
-"""(The name of :func:`exact_tube` before open ends.)"""
 
-
-def l1_errors(sim) -> dict[str, float]:
-    """L1 errors of rest-frame density, velocity and pressure on the tube ``[0, 1]``:
-    ``L1(q) = sum V_a |q_a - q_exact(x_a)| / sum V_a`` with ``V_a = nu_a / N_a`` (VALIDATION R1)."""
+def l1_errors(sim, sel: np.ndarray | None = None) -> dict[str, float]:
+    """L1 errors of rest-frame density, velocity and pressure on the tube ``[0, 1]`` (or over
+    the particles of the ``(N,)`` bool mask ``sel``): ``L1(q) = sum V_a |q_a - q_exact(x_a)| /
+    sum V_a`` with ``V_a = nu_a / N_a`` (VALIDATION R1)."""
     r = sim.rates()
     x = sim.state.positions[:, 0]
-    sel = (x >= 0.0) & (x < 1.0)
+    if sel is None:
+        sel = (x >= 0.0) & (x < 1.0)
     p = sim.parameters
     left, right = states(p)
     sol = sr_riemann_solution(x[sel], sim.state.time, *left, *right, p["gamma"], x0=p["x0"])
